@@ -1,0 +1,204 @@
+"""The one robot interface that the iCub arms and the KUKA LWR4+ both satisfy.
+
+A :class:`RobotModel` is a fixed-base kinematic tree loaded from URDF text, with a
+tool frame, optional camera frames, joint limits and the table it works on. The
+rest of tableclean uses only this interface and never branches on the robot name.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+import placo
+from numpy.typing import ArrayLike, NDArray
+
+from tableclean.errors import JointValueError, RobotModelError, UnknownFrameError
+from tableclean.robots.table_workspace import TableWorkspace
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class JointLimits:
+    """Per-joint limits, each of shape (n,), in the model's joint order.
+
+    Attributes:
+        lower: lower position limit [rad].
+        upper: upper position limit [rad].
+        velocity: velocity limit, symmetric [rad/s].
+        effort: torque limit, symmetric [N m].
+    """
+
+    lower: FloatArray
+    upper: FloatArray
+    velocity: FloatArray
+    effort: FloatArray
+
+
+class RobotModel:
+    """A fixed-base arm model from URDF text, usable by pinocchio and placo.
+
+    Args:
+        urdf: URDF text; mesh paths must already be absolute.
+        name: robot name, for messages.
+        tool_frame: the frame that touches the table (sponge or brush).
+        camera_frames: eye name -> camera frame (optical z forward, x right, y down).
+        workspace: the table this robot works on.
+        neutral: (n,) a configuration inside the limits [rad].
+    """
+
+    def __init__(
+        self,
+        urdf: str,
+        *,
+        name: str,
+        tool_frame: str,
+        camera_frames: Mapping[str, str],
+        workspace: TableWorkspace,
+        neutral: Sequence[float] | FloatArray,
+    ) -> None:
+        try:
+            self.model: pin.Model = pin.buildModelFromXML(urdf)
+        except (RuntimeError, ValueError) as exc:
+            raise RobotModelError(f"pinocchio cannot load the {name} URDF: {exc}") from exc
+        if self.model.nq != self.model.nv:
+            raise RobotModelError(f"{name}: only revolute joints are supported, got nq={self.model.nq}, nv={self.model.nv}")
+        self.urdf = urdf
+        self.name = name
+        self.data: pin.Data = self.model.createData()
+        # frames[0] is pinocchio's "universe"; frames[1] is the URDF's root link.
+        self.root_frame: str = self.model.frames[1].name
+        self.joint_names: tuple[str, ...] = tuple(self.model.names[1:])
+        self.limits = JointLimits(
+            lower=np.array(self.model.lowerPositionLimit, dtype=float),
+            upper=np.array(self.model.upperPositionLimit, dtype=float),
+            velocity=np.array(self.model.velocityLimit, dtype=float),
+            effort=np.array(self.model.effortLimit, dtype=float),
+        )
+        self.workspace = workspace
+        self.tool_frame = self._require_frame(tool_frame)
+        self.camera_frames = {eye: self._require_frame(frame) for eye, frame in camera_frames.items()}
+        self._neutral = self.check_q(neutral, name="neutral configuration")
+
+    # --- joint values ------------------------------------------------------------
+
+    @property
+    def nq(self) -> int:
+        """Number of free joints."""
+        return int(self.model.nq)
+
+    def neutral(self) -> FloatArray:
+        """(n,) a configuration inside the joint limits [rad]; a copy."""
+        return self._neutral.copy()
+
+    def check_q(self, q: ArrayLike, *, within_limits: bool = True, name: str = "q") -> FloatArray:
+        """Validate joint values where they enter the library.
+
+        Args:
+            q: (n,) joint values [rad], in :attr:`joint_names` order.
+            within_limits: also require lower <= q <= upper.
+            name: what ``q`` is, for the message.
+
+        Returns:
+            (n,) float copy of ``q``.
+
+        Raises:
+            JointValueError: wrong length, not finite, or outside the limits.
+        """
+        arr = np.array(q, dtype=float)
+        if arr.shape != (self.nq,):
+            raise JointValueError(
+                f"{name} for {self.name} must have shape ({self.nq},) in the order "
+                f"{', '.join(self.joint_names)}; got shape {arr.shape}"
+            )
+        bad = ~np.isfinite(arr)
+        if bad.any():
+            names = [self.joint_names[i] for i in np.flatnonzero(bad)]
+            raise JointValueError(f"{name} for {self.name} has non-finite values at {', '.join(names)}")
+        if within_limits:
+            tol = 1e-9
+            out = (arr < self.limits.lower - tol) | (arr > self.limits.upper + tol)
+            if out.any():
+                details = ", ".join(
+                    f"{self.joint_names[i]}={arr[i]:.4f} not in [{self.limits.lower[i]:.4f}, {self.limits.upper[i]:.4f}]"
+                    for i in np.flatnonzero(out)
+                )
+                raise JointValueError(
+                    f"{name} for {self.name} is outside the joint limits [rad]: {details}. "
+                    "Clip it with RobotModel.clip_to_limits() if that is what you want."
+                )
+        return arr
+
+    def clip_to_limits(self, q: ArrayLike) -> FloatArray:
+        """(n,) ``q`` clipped into the position limits [rad] (length and finiteness checked)."""
+        arr = self.check_q(q, within_limits=False)
+        return np.clip(arr, self.limits.lower, self.limits.upper)
+
+    # --- kinematics --------------------------------------------------------------
+
+    @property
+    def frame_names(self) -> tuple[str, ...]:
+        """Names of every frame of the model."""
+        return tuple(f.name for f in self.model.frames)
+
+    def frame_pose(self, q: ArrayLike, frame: str) -> FloatArray:
+        """Forward kinematics T_root_frame(q), shape (4, 4), translation in [m].
+
+        Args:
+            q: (n,) joint values [rad]; they need not be inside the limits.
+            frame: a name from :attr:`frame_names`.
+        """
+        arr = self.check_q(q, within_limits=False)
+        frame_id = self.model.getFrameId(self._require_frame(frame))
+        pin.forwardKinematics(self.model, self.data, arr)
+        return np.array(pin.updateFramePlacement(self.model, self.data, frame_id).homogeneous)
+
+    def tool_pose(self, q: ArrayLike) -> FloatArray:
+        """T_root_tool(q), shape (4, 4): the sponge or brush frame."""
+        return self.frame_pose(q, self.tool_frame)
+
+    def camera_pose(self, q: ArrayLike, eye: str = "right") -> FloatArray:
+        """T_root_camera(q), shape (4, 4), optical frame (z forward, x right, y down)."""
+        if eye not in self.camera_frames:
+            available = ", ".join(self.camera_frames) or "none (this robot has no camera of its own)"
+            raise UnknownFrameError(f"{self.name} has no camera {eye!r}. Available cameras: {available}")
+        return self.frame_pose(q, self.camera_frames[eye])
+
+    # --- placo -------------------------------------------------------------------
+
+    def make_placo_robot(self, q: ArrayLike | None = None) -> placo.RobotWrapper:
+        """A placo robot of this model, with its root at the world origin.
+
+        placo always adds a floating base; the root is placed at the identity and
+        solvers must call ``mask_fbase(True)``. The velocity limits of this model
+        (not the URDF's placeholder values) are set, and the joints are set to ``q``
+        (default: the neutral configuration), clipped into the limits.
+        """
+        q_start = self.neutral() if q is None else self.clip_to_limits(q)
+        robot = placo.RobotWrapper("", placo.Flags.ignore_collisions, self.urdf)
+        for name, v_max in zip(self.joint_names, self.limits.velocity, strict=True):
+            robot.set_velocity_limit(name, float(v_max))
+        self.set_placo_q(robot, q_start)
+        return robot
+
+    def set_placo_q(self, robot: placo.RobotWrapper, q: FloatArray) -> None:
+        """Put (n,) joint values [rad] into a placo robot and update its kinematics."""
+        for name, value in zip(self.joint_names, q, strict=True):
+            robot.set_joint(name, float(value))
+        robot.update_kinematics()
+        robot.set_T_world_frame(self.root_frame, np.eye(4))
+        robot.update_kinematics()
+
+    def placo_q(self, robot: placo.RobotWrapper) -> FloatArray:
+        """(n,) joint values [rad] of a placo robot, in :attr:`joint_names` order."""
+        return np.array([robot.get_joint(name) for name in self.joint_names])
+
+    def _require_frame(self, frame: str) -> str:
+        if not self.model.existFrame(frame):
+            raise UnknownFrameError(
+                f"{self.name} has no frame {frame!r}. Available frame names: {', '.join(self.frame_names)}"
+            )
+        return frame
