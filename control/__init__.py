@@ -9,4 +9,11 @@ from tableclean.control.tool_placement import (
     tilt_target,
 )
 
-__all__ = ["TOOL_DOWN", "PlacementConfig", "PlacementResult", "ToolPlacer", "place_tool", "tilt_target"]
+__all__ = [
+    "TOOL_DOWN",
+    "PlacementConfig",
+    "PlacementResult",
+    "ToolPlacer",
+    "place_tool",
+    "tilt_target",
+]

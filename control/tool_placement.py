@@ -92,8 +92,8 @@ def tilt_target(R_root_tool: FloatArray, axis: FloatArray) -> FloatArray:
     if s < 1e-12:
         if c > 0.0:
             return R_root_tool.copy()
-        v, s = R_root_tool[:, 0], 1.0  # opposite: half a turn about the tool x axis
-    return axis_angle_matrix(v / s, float(np.arctan2(s, c))) @ R_root_tool
+        return axis_angle_matrix(R_root_tool[:, 0], np.pi) @ R_root_tool  # opposite: half a turn
+    return axis_angle_matrix(np.asarray(v / s, dtype=float), float(np.arctan2(s, c))) @ R_root_tool
 
 
 class ToolPlacer:
@@ -163,7 +163,8 @@ class ToolPlacer:
         best_q = q0
         best_pe, best_oe, best_T = errors()
         iterations = 0
-        for iterations in range(1, cfg.max_iterations + 1):
+        while iterations < cfg.max_iterations:
+            iterations += 1
             T = self._placo.get_T_world_frame(robot.tool_frame)
             self._orientation.R_world_frame = tilt_target(T[:3, :3], axis)
             self._solver.solve(True)

@@ -112,9 +112,13 @@ def _add_sponges(urdf: UrdfEditor) -> None:
 
 @lru_cache(maxsize=1)
 def icub_urdf() -> str:
-    """The full iCub URDF text: eyes, sponges, real velocity limits, absolute mesh paths."""
+    """The full iCub URDF text: eyes, sponges, real velocity limits, absolute mesh
+    paths, and the file's rounded right angles snapped to exact ones."""
     urdf = UrdfEditor.from_file(Path(icub_models.get_model_file(ICUB_MODEL_NAME)))
     urdf.resolve_package_uris({"iCub": icub_package_dir() / "iCub"})
+    # The file prints pi/2 as 1.5708 and pi as 3.14159; snap them so that the
+    # mirrored arms and the iKin chain agree to round-off, not to 3e-6 m.
+    urdf.snap_origin_angles()
     add_eye_chain(urdf)
     _add_sponges(urdf)
     for joint in urdf.joint_names():

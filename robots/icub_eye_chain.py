@@ -19,8 +19,9 @@ and roll are v2's (a = 0.0095 m, d = 0 m). Measured on 2000 random torso, neck a
 eye configurations inside iKin's ranges (seeded; see tests/test_icub.py):
 
 - anchored on the URDF ``head`` frame, the camera matches the iKin links above to
-  2e-6 m and 2.2e-5 rad (the URDF stores pi/2 rounded to 1.5708);
-- the URDF ``head`` origin is 2.35 cm from iKin v1's (v1's neck pitch is 0.033 m);
+  1e-15 m and 5e-8 rad (after :func:`~tableclean.robots.icub.icub_urdf` snaps the
+  file's 1.5708 to pi/2; before, the rounding left 2e-6 m and 2e-5 rad);
+- the URDF ``head`` origin is 2.352 cm from iKin v1's (v1's neck pitch is 0.033 m);
 - from the whole iKin v1 chain the camera differs by up to 2.62 cm, within
   :data:`V1_CAMERA_OFFSET_BOUND` = 2.76 cm (triangle inequality over the differing
   neck links);
@@ -77,8 +78,7 @@ V1_CAMERA_OFFSET_BOUND = 0.0235 + 0.001 + float(np.hypot(0.054 - 0.0509, 0.0825 
 V2_CAMERA_OFFSET_BOUND = float(np.hypot(0.2233 - 0.1933, 0.00231))
 
 #: Rotation from the URDF ``head`` frame to iKin's DH frame 4 (the neck-yaw axis
-#: frame before the yaw rotation). Found by comparing the two chains; the
-#: residual is the URDF's 1e-5 rad rounding.
+#: frame before the yaw rotation), found by comparing the two chains.
 R_HEAD_DH4 = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, -1.0], [-1.0, 0.0, 0.0]])
 
 #: Eye velocity limit [rad/s]: 100 deg/s, the iCub simulator's head and eye limit.
@@ -143,5 +143,8 @@ def add_eye_chain(urdf: UrdfEditor) -> None:
         )
         pan_to_camera = dh_transform(EYE_PAN.a, EYE_PAN.d, EYE_PAN.alpha, 0.0)
         urdf.add_joint(
-            f"{prefix}_eye_camera_joint", f"{prefix}_eye_pan_link", camera_frame_name(eye), pan_to_camera
+            f"{prefix}_eye_camera_joint",
+            f"{prefix}_eye_pan_link",
+            camera_frame_name(eye),
+            pan_to_camera,
         )

@@ -24,12 +24,13 @@ _DEG = np.pi / 180.0
 NEUTRAL = np.array([0.0, -45.0, 0.0, 80.0, 0.0, -55.0, 0.0]) * _DEG
 
 #: The sweeping table in the base frame [m]: a 0.55 x 0.8 m table top level with
-#: the base; the brush reaches x in [0.35, 0.65], y in [-0.30, 0.30] pointing
-#: down (farther corners are beyond the 0.79 m of upper arm plus forearm).
+#: the base; the brush reaches x in [0.40, 0.70], y in [-0.30, 0.30] pointing
+#: down (nearer, the elbow hits its 120 deg limit; farther corners are beyond
+#: the 0.79 m of upper arm plus forearm).
 KUKA_WORKSPACE = TableWorkspace(
     table_x=(0.25, 0.80),
     table_y=(-0.40, 0.40),
-    reach_x=(0.35, 0.65),
+    reach_x=(0.40, 0.70),
     reach_y=(-0.30, 0.30),
     heights=(0.0,),
 )

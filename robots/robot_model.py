@@ -65,7 +65,9 @@ class RobotModel:
         except (RuntimeError, ValueError) as exc:
             raise RobotModelError(f"pinocchio cannot load the {name} URDF: {exc}") from exc
         if self.model.nq != self.model.nv:
-            raise RobotModelError(f"{name}: only revolute joints are supported, got nq={self.model.nq}, nv={self.model.nv}")
+            raise RobotModelError(
+                f"{name}: only revolute joints are supported, got nq={self.model.nq}, nv={self.model.nv}"
+            )
         self.urdf = urdf
         self.name = name
         self.data: pin.Data = self.model.createData()
@@ -122,8 +124,9 @@ class RobotModel:
             tol = 1e-9
             out = (arr < self.limits.lower - tol) | (arr > self.limits.upper + tol)
             if out.any():
+                lo, hi = self.limits.lower, self.limits.upper
                 details = ", ".join(
-                    f"{self.joint_names[i]}={arr[i]:.4f} not in [{self.limits.lower[i]:.4f}, {self.limits.upper[i]:.4f}]"
+                    f"{self.joint_names[i]}={arr[i]:.4f} not in [{lo[i]:.4f}, {hi[i]:.4f}]"
                     for i in np.flatnonzero(out)
                 )
                 raise JointValueError(

@@ -167,7 +167,9 @@ class UrdfEditor:
         """
         joint = self.joint(name)
         if joint.get("type") not in ("revolute", "continuous"):
-            raise RobotModelError(f"{self.source}: only revolute joints can be locked, {name!r} is {joint.get('type')}")
+            raise RobotModelError(
+                f"{self.source}: only revolute joints can be locked, {name!r} is {joint.get('type')}"
+            )
         T = self.joint_origin(name)
         T[:3, :3] = T[:3, :3] @ axis_angle_matrix(self.joint_axis(name), value)
         joint.set("type", "fixed")
@@ -195,7 +197,12 @@ class UrdfEditor:
         limit = joint.find("limit")
         if limit is None:
             limit = ET.SubElement(joint, "limit")
-        for key, value in (("lower", lower), ("upper", upper), ("velocity", velocity), ("effort", effort)):
+        for key, value in (
+            ("lower", lower),
+            ("upper", upper),
+            ("velocity", velocity),
+            ("effort", effort),
+        ):
             if value is not None:
                 limit.set(key, repr(float(value)))
 
@@ -246,8 +253,34 @@ class UrdfEditor:
             ET.SubElement(
                 joint,
                 "limit",
-                {"lower": repr(lower), "upper": repr(upper), "velocity": repr(velocity), "effort": repr(effort)},
+                {
+                    "lower": repr(lower),
+                    "upper": repr(upper),
+                    "velocity": repr(velocity),
+                    "effort": repr(effort),
+                },
             )
+
+    def snap_origin_angles(self, step: float = np.pi / 12, tolerance: float = 1e-5) -> int:
+        """Snap joint-origin rpy angles that are rounded multiples of ``step`` [rad].
+
+        URDFs exported from DH tables print pi/2 as 1.5708 and pi as 3.14159, a
+        2-4e-6 rad error that differs between mirrored chains. Every rpy value
+        within ``tolerance`` [rad] of a multiple of ``step`` is replaced by it.
+
+        Returns:
+            how many values changed.
+        """
+        changed = 0
+        for origin in self._root.iter("origin"):
+            if "rpy" not in origin.attrib:
+                continue
+            rpy = np.array([float(v) for v in origin.get("rpy", "0 0 0").split()])
+            snapped = np.round(rpy / step) * step
+            close = np.abs(rpy - snapped) < tolerance
+            changed += int(np.count_nonzero(close & (rpy != snapped)))
+            origin.set("rpy", _fmt(np.where(close, snapped, rpy)))
+        return changed
 
     def resolve_package_uris(self, package_dirs: Mapping[str, Path]) -> None:
         """Replace ``package://NAME/...`` mesh paths by absolute file paths.

@@ -46,7 +46,12 @@ def chain(version: str, eye: str) -> list[tuple[float, float, float, float, floa
 def dh(a: float, d: float, alpha: float, theta: float) -> np.ndarray:
     ct, st, ca, sa = np.cos(theta), np.sin(theta), np.cos(alpha), np.sin(alpha)
     return np.array(
-        [[ct, -st * ca, st * sa, a * ct], [st, ct * ca, -ct * sa, a * st], [0, sa, ca, d], [0, 0, 0, 1.0]]
+        [
+            [ct, -st * ca, st * sa, a * ct],
+            [st, ct * ca, -ct * sa, a * st],
+            [0, sa, ca, d],
+            [0, 0, 0, 1.0],
+        ]
     )
 
 
@@ -66,7 +71,9 @@ def frame_before_link(q: np.ndarray, link: int, version: str = "v1", eye: str = 
     return T
 
 
-def eye_from_anchor(T_root_dh4_rotated: np.ndarray, q_tail: np.ndarray, eye: str, neck_yaw: tuple) -> np.ndarray:
+def eye_from_anchor(
+    T_root_dh4_rotated: np.ndarray, q_tail: np.ndarray, eye: str, neck_yaw: tuple
+) -> np.ndarray:
     """The eye pose from DH frame 4 already turned by the neck yaw angle.
 
     ``q_tail`` holds (eye tilt, eye pan) [rad]; ``neck_yaw`` is the (a, d, alpha,
