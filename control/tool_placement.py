@@ -4,7 +4,8 @@ A single ``KinematicsSolver.solve()`` is one QP step of differential IK; this
 module iterates it until the tool frame reaches the target position with its z
 axis along a given world axis (palm-down for the sponge: z_tool = -z_O), the
 rotation about that axis left free. Joint position and velocity limits are on
-in every step.
+in every step, and so are the robot's joint inequalities (the iCub's shoulder
+cable constraints).
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ import numpy as np
 import placo
 from numpy.typing import ArrayLike, NDArray
 
+from tableclean.control.placo_constraints import add_joint_inequalities
 from tableclean.errors import PlacementError, TableCleanError
 from tableclean.robots.robot_model import RobotModel
 from tableclean.robots.urdf_editor import axis_angle_matrix
@@ -120,6 +122,7 @@ class ToolPlacer:
         self._posture = self._solver.add_joints_task()
         self._posture.configure("posture", "soft", self.config.posture_weight)
         self._solver.add_regularization_task(self.config.regularization)
+        add_joint_inequalities(self._solver, robot, self._placo)
 
     def place(
         self,

@@ -4,7 +4,7 @@ LWR4+ (a URDF written from its DH table), behind one interface, :class:`RobotMod
 
 from tableclean.robots.icub import ARMS, ICubArmModel, icub_full_model
 from tableclean.robots.kuka_lwr import KukaLwrModel
-from tableclean.robots.robot_model import JointLimits, RobotModel
+from tableclean.robots.robot_model import JointLimits, LinearInequalities, RobotModel
 from tableclean.robots.robot_registry import ROBOT_NAMES, load_robot
 from tableclean.robots.table_workspace import TableWorkspace
 
@@ -14,6 +14,7 @@ __all__ = [
     "ICubArmModel",
     "JointLimits",
     "KukaLwrModel",
+    "LinearInequalities",
     "RobotModel",
     "TableWorkspace",
     "icub_full_model",

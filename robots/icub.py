@@ -16,7 +16,7 @@ import pinocchio as pin
 
 from tableclean.errors import UnknownArmError, UnknownFrameError
 from tableclean.robots.icub_eye_chain import EYES, add_eye_chain, camera_frame_name
-from tableclean.robots.robot_model import FloatArray, RobotModel
+from tableclean.robots.robot_model import FloatArray, LinearInequalities, RobotModel
 from tableclean.robots.table_workspace import TableWorkspace
 from tableclean.robots.urdf_editor import UrdfEditor, make_transform
 
@@ -73,6 +73,33 @@ ICUB_TABLE_Y = (-0.25, 0.25)
 ICUB_REACH_X = (-0.45, -0.20)
 ICUB_REACH_Y = {"right": (0.0, 0.25), "left": (-0.25, 0.0)}
 ICUB_TABLE_HEIGHTS = (-0.15, -0.10, -0.05, -0.01)
+
+
+def shoulder_cable_constraints(joint_names: tuple[str, ...], prefix: str) -> LinearInequalities:
+    """iKin's ``iCubShoulderConstr``: the shoulder's cable-driven coupling limits.
+
+    In degrees, with t0, t1, t2 the shoulder pitch, roll and yaw, iKin keeps
+    1.71 t0 - 1.71 t1 >= -347, -366.57 <= 1.71 (t0 - t1 - t2) <= 112.42 and
+    -66.6 <= t1 + t2 <= 213.3 (the same for both arms). Here they are rows of
+    A q <= b with q in radians (a row c . t <= b becomes c . q <= b pi / 180).
+
+    Args:
+        joint_names: the model's joint order.
+        prefix: ``r`` or ``l``.
+    """
+    t0, t1, t2 = (joint_names.index(f"{prefix}_shoulder_{j}") for j in ("pitch", "roll", "yaw"))
+    rows_deg = [  # (coefficients on t0, t1, t2), bound, name; each row reads c . t <= bound
+        ((-1.71, 1.71, 0.0), 347.0, "1.71 (t0 - t1) >= -347"),
+        ((1.71, -1.71, -1.71), 112.42, "1.71 (t0 - t1 - t2) <= 112.42"),
+        ((-1.71, 1.71, 1.71), 366.57, "1.71 (t0 - t1 - t2) >= -366.57"),
+        ((0.0, 1.0, 1.0), 213.3, "t1 + t2 <= 213.3"),
+        ((0.0, -1.0, -1.0), 66.6, "t1 + t2 >= -66.6"),
+    ]
+    A = np.zeros((len(rows_deg), len(joint_names)))
+    for row, (coefficients, _, _) in enumerate(rows_deg):
+        A[row, [t0, t1, t2]] = coefficients
+    b = np.array([bound for _, bound, _ in rows_deg]) * _DEG
+    return LinearInequalities(A, b, tuple(f"shoulder cable: {name} [deg]" for *_, name in rows_deg))
 
 
 def check_arm(arm: str) -> str:
@@ -186,6 +213,7 @@ class ICubArmModel(RobotModel):
                 heights=ICUB_TABLE_HEIGHTS,
             ),
             neutral=neutral,
+            joint_inequalities=shoulder_cable_constraints(free, prefix),
         )
         if self.joint_names != free:
             raise UnknownFrameError(f"expected free joints {free}, the model has {self.joint_names}")

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 import pinocchio as pin
@@ -38,6 +39,24 @@ class JointLimits:
     effort: FloatArray
 
 
+class LinearInequalities(NamedTuple):
+    """Joint-space inequalities A q <= b, in the model's joint order.
+
+    Attributes:
+        A: (m, n) rows act on q [rad].
+        b: (m,) right-hand side [rad].
+        names: (m,) what each row is, for messages.
+    """
+
+    A: FloatArray
+    b: FloatArray
+    names: tuple[str, ...]
+
+    def violation(self, q: FloatArray) -> FloatArray:
+        """How far each row is violated at (..., n) joint values, shape (..., m); <= 0 is satisfied."""
+        return np.asarray(q @ self.A.T - self.b, dtype=float)
+
+
 class RobotModel:
     """A fixed-base arm model from URDF text, usable by pinocchio and placo.
 
@@ -48,6 +67,8 @@ class RobotModel:
         camera_frames: eye name -> camera frame (optical z forward, x right, y down).
         workspace: the table this robot works on.
         neutral: (n,) a configuration inside the limits [rad].
+        joint_inequalities: extra joint-space limits A q <= b (the iCub's shoulder
+            cable constraints); none by default.
     """
 
     def __init__(
@@ -59,6 +80,7 @@ class RobotModel:
         camera_frames: Mapping[str, str],
         workspace: TableWorkspace,
         neutral: Sequence[float] | FloatArray,
+        joint_inequalities: LinearInequalities | None = None,
     ) -> None:
         try:
             self.model: pin.Model = pin.buildModelFromXML(urdf)
@@ -83,6 +105,13 @@ class RobotModel:
         self.workspace = workspace
         self.tool_frame = self._require_frame(tool_frame)
         self.camera_frames = {eye: self._require_frame(frame) for eye, frame in camera_frames.items()}
+        if joint_inequalities is None:
+            joint_inequalities = LinearInequalities(np.zeros((0, self.nq)), np.zeros(0), ())
+        if joint_inequalities.A.shape != (len(joint_inequalities.b), self.nq):
+            raise RobotModelError(
+                f"{name}: joint inequalities need A of shape (m, {self.nq}); got {joint_inequalities.A.shape}"
+            )
+        self.joint_inequalities = joint_inequalities
         self._neutral = self.check_q(neutral, name="neutral configuration")
 
     # --- joint values ------------------------------------------------------------
@@ -133,10 +162,17 @@ class RobotModel:
                     f"{name} for {self.name} is outside the joint limits [rad]: {details}. "
                     "Clip it with RobotModel.clip_to_limits() if that is what you want."
                 )
+            violated = self.joint_inequalities.violation(arr) > tol
+            if violated.any():
+                rows = ", ".join(self.joint_inequalities.names[i] for i in np.flatnonzero(violated))
+                raise JointValueError(f"{name} for {self.name} violates the joint constraints: {rows}")
         return arr
 
     def clip_to_limits(self, q: ArrayLike) -> FloatArray:
-        """(n,) ``q`` clipped into the position limits [rad] (length and finiteness checked)."""
+        """(n,) ``q`` clipped into the position limits [rad] (length and finiteness checked).
+
+        Only the box limits: the joint inequalities (iCub shoulder cables) may still be violated.
+        """
         arr = self.check_q(q, within_limits=False)
         return np.clip(arr, self.limits.lower, self.limits.upper)
 

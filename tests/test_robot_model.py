@@ -53,10 +53,22 @@ def test_values_outside_the_limits_raise_where_limits_are_required() -> None:
 
 @settings(max_examples=50, deadline=None)
 @given(st.lists(st.floats(-10.0, 10.0), min_size=10, max_size=10))
-def test_clip_to_limits_always_lands_inside(values: list[float]) -> None:
+def test_clip_to_limits_always_lands_inside_the_position_limits(values: list[float]) -> None:
     model = MODELS["icub-left"]
     q = model.clip_to_limits(np.array(values))
-    model.check_q(q)
+    assert np.all(q >= model.limits.lower) and np.all(q <= model.limits.upper)
+
+
+def test_shoulder_cable_constraints_are_checked_with_the_limits() -> None:
+    model = MODELS["icub-right"]
+    q = model.neutral()
+    assert np.all(model.joint_inequalities.violation(q) < 0)
+    # shoulder pitch -95 deg, roll 0, yaw 80 deg: 1.71 (t0 - t1 - t2) = -299 is fine,
+    # but pitch -95, roll 160, yaw 80 gives t1 + t2 = 240 > 213.3
+    q[3:6] = np.deg2rad([-95.0, 160.0, 80.0])
+    q = model.clip_to_limits(q)
+    with pytest.raises(JointValueError, match=r"shoulder cable: t1 \+ t2 <= 213.3"):
+        model.check_q(q)
 
 
 def test_unknown_frame_and_camera_list_the_available_names() -> None:
