@@ -1,5 +1,6 @@
-"""Control: placo task-space IK at table height (more in the control issue)."""
+"""Control: placo task-space IK at table height, force-bounded, with safety checks."""
 
+from tableclean.control.command_safety import SafetyReport, check_joint_trajectory
 from tableclean.control.tool_placement import (
     TOOL_DOWN,
     PlacementConfig,
@@ -8,12 +9,28 @@ from tableclean.control.tool_placement import (
     place_tool,
     tilt_target,
 )
+from tableclean.control.trajectory_tracker import (
+    ClipReport,
+    SpongeContact,
+    TrackedTrajectory,
+    TrackerConfig,
+    TrajectoryTracker,
+    yaw_rotation,
+)
 
 __all__ = [
     "TOOL_DOWN",
+    "ClipReport",
     "PlacementConfig",
     "PlacementResult",
+    "SafetyReport",
+    "SpongeContact",
     "ToolPlacer",
+    "TrackedTrajectory",
+    "TrackerConfig",
+    "TrajectoryTracker",
+    "check_joint_trajectory",
     "place_tool",
     "tilt_target",
+    "yaw_rotation",
 ]

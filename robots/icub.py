@@ -51,6 +51,11 @@ VELOCITY_LIMITS_DEG = {
     "leg": 50.0,
 }
 
+#: Acceleration limit of commanded trajectories [rad/s^2]: 10 rad/s^2 (573 deg/s^2),
+#: above what the iCub's minimum-jerk position controller asks for in a wipe,
+#: below what its harmonic drives deliver.
+ACCELERATION_LIMIT = 10.0
+
 #: Sponge thickness [m]: a kitchen sponge block held flat under the palm.
 SPONGE_THICKNESS = 0.03
 
@@ -214,6 +219,7 @@ class ICubArmModel(RobotModel):
             ),
             neutral=neutral,
             joint_inequalities=shoulder_cable_constraints(free, prefix),
+            acceleration_limit=ACCELERATION_LIMIT,
         )
         if self.joint_names != free:
             raise UnknownFrameError(f"expected free joints {free}, the model has {self.joint_names}")

@@ -23,6 +23,10 @@ _DEG = np.pi / 180.0
 #: down, every joint well inside its limits.
 NEUTRAL = np.array([0.0, -45.0, 0.0, 80.0, 0.0, -55.0, 0.0]) * _DEG
 
+#: Acceleration limit of commanded trajectories [rad/s^2]. The LWR4+ datasheet
+#: gives none; 10 rad/s^2 is a conservative value for its FRI position mode.
+ACCELERATION_LIMIT = 10.0
+
 #: The sweeping table in the base frame [m]: a 0.55 x 0.8 m table top level with
 #: the base; the brush reaches x in [0.40, 0.70], y in [-0.30, 0.30] pointing
 #: down (nearer, the elbow hits its 120 deg limit; farther corners are beyond
@@ -56,4 +60,5 @@ class KukaLwrModel(RobotModel):
             camera_frames={},
             workspace=KUKA_WORKSPACE,
             neutral=NEUTRAL,
+            acceleration_limit=ACCELERATION_LIMIT,
         )

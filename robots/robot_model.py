@@ -31,12 +31,14 @@ class JointLimits:
         upper: upper position limit [rad].
         velocity: velocity limit, symmetric [rad/s].
         effort: torque limit, symmetric [N m].
+        acceleration: acceleration limit for commanded trajectories, symmetric [rad/s^2].
     """
 
     lower: FloatArray
     upper: FloatArray
     velocity: FloatArray
     effort: FloatArray
+    acceleration: FloatArray
 
 
 class LinearInequalities(NamedTuple):
@@ -69,6 +71,7 @@ class RobotModel:
         neutral: (n,) a configuration inside the limits [rad].
         joint_inequalities: extra joint-space limits A q <= b (the iCub's shoulder
             cable constraints); none by default.
+        acceleration_limit: [rad/s^2], one for all joints or (n,); URDF has none.
     """
 
     def __init__(
@@ -81,6 +84,7 @@ class RobotModel:
         workspace: TableWorkspace,
         neutral: Sequence[float] | FloatArray,
         joint_inequalities: LinearInequalities | None = None,
+        acceleration_limit: float | Sequence[float] = 10.0,
     ) -> None:
         try:
             self.model: pin.Model = pin.buildModelFromXML(urdf)
@@ -101,6 +105,9 @@ class RobotModel:
             upper=np.array(self.model.upperPositionLimit, dtype=float),
             velocity=np.array(self.model.velocityLimit, dtype=float),
             effort=np.array(self.model.effortLimit, dtype=float),
+            acceleration=np.broadcast_to(
+                np.asarray(acceleration_limit, dtype=float), (self.model.nq,)
+            ).copy(),
         )
         self.workspace = workspace
         self.tool_frame = self._require_frame(tool_frame)

@@ -38,3 +38,91 @@ class RobotModelError(TableCleanError):
 
 class PlacementError(TableCleanError):
     """An inverse-kinematics solve that did not reach its target."""
+
+
+class CameraModelError(TableCleanError, ValueError):
+    """Camera intrinsics, distortion or an ``icubEyes.ini`` section that is missing or invalid."""
+
+
+class ImageFormatError(TableCleanError, ValueError):
+    """An image of the wrong size, number of channels or dtype."""
+
+
+class TableNotInViewError(TableCleanError):
+    """A posture in which the table plane is not in front of the camera: H is degenerate."""
+
+
+class CalibrationError(TableCleanError):
+    """The G correction (paper 1 eq. 4) cannot be computed from the markers given."""
+
+
+class MarkerDetectionError(CalibrationError):
+    """Too few table markers detected, or detected markers with no measured position."""
+
+
+class DegenerateMarkersError(CalibrationError, ValueError):
+    """Markers duplicated or collinear: they do not fix a homography."""
+
+
+class CalibrationFileError(TableCleanError):
+    """A calibration file that is missing, corrupt, or of another schema version."""
+
+
+class SimulationError(TableCleanError, ValueError):
+    """Invalid input to the simulated world: kinematic errors, textures, render settings."""
+
+
+class TrajectoryInputError(TableCleanError, ValueError):
+    """A trajectory, timing or table height that cannot be tracked as given."""
+
+
+class OutOfReachError(TrajectoryInputError):
+    """Trajectory points or a table height outside the robot's reachable workspace."""
+
+
+class TrackingError(TableCleanError):
+    """The tracking QP became infeasible; the motion stops at the last safe sample.
+
+    Attributes:
+        tick: index of the sample whose QP failed.
+        q_safe: (n,) the last safe configuration [rad].
+    """
+
+    def __init__(self, message: str, tick: int, q_safe: object) -> None:
+        super().__init__(message)
+        self.tick = tick
+        self.q_safe = q_safe
+
+
+class UnsafeCommandError(TableCleanError):
+    """A joint trajectory that fails the safety check; nothing of it is executed."""
+
+
+class LearningInputError(TableCleanError, ValueError):
+    """An array given to tableclean.learning with the wrong shape, dtype or values."""
+
+
+class CovarianceError(LearningInputError):
+    """A covariance matrix that is not symmetric positive definite."""
+
+
+class NotFittedError(TableCleanError, RuntimeError):
+    """A learning model used before ``fit`` was called."""
+
+
+class ControlInputError(TableCleanError, ValueError):
+    """A torque controller or contact simulation input of the wrong shape, not finite, or out of range."""
+
+
+class InfeasibleQPError(TrackingError):
+    """The torque-level force QP has no solution; the motion stops at the last configuration.
+
+    Attributes:
+        tick: index of the control tick whose QP failed (-1 at setup).
+        q_safe: (n,) the configuration at that tick [rad], or None.
+        status: the solver's status text.
+    """
+
+    def __init__(self, message: str, tick: int, status: str, q_safe: object = None) -> None:
+        super().__init__(message, tick, q_safe)
+        self.status = status

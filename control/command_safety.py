@@ -1,0 +1,116 @@
+"""The safety check every joint trajectory passes before it is returned for execution.
+
+A trajectory is refused whole (:class:`~tableclean.errors.UnsafeCommandError`),
+never cut or repaired here: the caller gets either a command that is safe at
+its rate or an error that says which sample and joint failed.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from tableclean.errors import UnsafeCommandError
+from tableclean.robots.robot_model import RobotModel
+
+FloatArray = NDArray[np.float64]
+
+#: Relative slack on velocity and acceleration limits [-]: only float round-off.
+RATE_TOLERANCE = 1e-6
+#: Slack on position limits and joint inequalities [rad]: only float round-off.
+POSITION_TOLERANCE = 1e-9
+
+
+class SafetyReport(NamedTuple):
+    """What the check measured on a safe trajectory.
+
+    Attributes:
+        peak_velocity_ratio: max over samples and joints of |qd| / v_max [-].
+        peak_acceleration_ratio: max of |qdd| / a_max [-].
+        min_limit_distance: smallest distance to a position limit [rad].
+        max_inequality_value: largest A q - b (<= 0) of the joint inequalities [rad].
+    """
+
+    peak_velocity_ratio: float
+    peak_acceleration_ratio: float
+    min_limit_distance: float
+    max_inequality_value: float
+
+
+def check_joint_trajectory(
+    robot: RobotModel, q: ArrayLike, dt: float, q_current: ArrayLike, *, start_at_rest: bool = True
+) -> SafetyReport:
+    """Refuse a joint trajectory that is not safe to command at the rate 1 / dt.
+
+    Checks, in order: shape and finiteness; the first sample equals the current
+    configuration; every sample inside the position limits and the joint
+    inequalities; every step within v_max * dt (joint velocity); every change
+    of step within a_max * dt^2 (joint acceleration, from rest if
+    ``start_at_rest``).
+
+    Args:
+        robot: the robot model, with its limits.
+        q: (N, n) joint trajectory [rad], N >= 1.
+        dt: sample period [s].
+        q_current: (n,) the robot's configuration now [rad].
+        start_at_rest: the robot is at rest at q_current.
+
+    Returns:
+        the margins measured.
+
+    Raises:
+        UnsafeCommandError: the first failed check, with the sample and joint.
+    """
+    traj = np.asarray(q, dtype=float)
+    current = np.asarray(q_current, dtype=float)
+    n = robot.nq
+    if traj.ndim != 2 or traj.shape[1] != n or traj.shape[0] < 1:
+        raise UnsafeCommandError(f"a joint trajectory must have shape (N >= 1, {n}); got {traj.shape}")
+    if not (np.isfinite(dt) and dt > 0.0):
+        raise UnsafeCommandError(f"the sample period must be a positive number of seconds; got {dt}")
+    if not np.isfinite(traj).all():
+        k, j = np.argwhere(~np.isfinite(traj))[0]
+        raise UnsafeCommandError(f"sample {k} of joint {robot.joint_names[j]} is not finite ({traj[k, j]})")
+    if current.shape != (n,) or not np.allclose(traj[0], current, rtol=0.0, atol=1e-12):
+        raise UnsafeCommandError(
+            "the first sample must equal the current configuration; "
+            f"max difference {np.max(np.abs(traj[0] - current)) if current.shape == (n,) else 'n/a'} rad"
+        )
+    lo, hi = robot.limits.lower, robot.limits.upper
+    outside = (traj < lo - POSITION_TOLERANCE) | (traj > hi + POSITION_TOLERANCE)
+    if outside.any():
+        k, j = np.argwhere(outside)[0]
+        raise UnsafeCommandError(
+            f"sample {k}: {robot.joint_names[j]} = {traj[k, j]:.5f} rad is outside [{lo[j]:.5f}, {hi[j]:.5f}]"
+        )
+    inequality = robot.joint_inequalities.violation(traj)
+    max_inequality = float(inequality.max()) if inequality.size else -np.inf
+    if max_inequality > POSITION_TOLERANCE:
+        k, row = np.argwhere(inequality > POSITION_TOLERANCE)[0]
+        raise UnsafeCommandError(f"sample {k} violates {robot.joint_inequalities.names[row]}")
+
+    start = current[None, :] if start_at_rest else traj[:1]
+    steps = np.diff(np.concatenate([start, traj]), axis=0)  # steps[0] = 0 from rest
+    velocity_ratio = np.abs(steps) / (robot.limits.velocity * dt)
+    if velocity_ratio.max() > 1.0 + RATE_TOLERANCE:
+        k, j = np.unravel_index(int(np.argmax(velocity_ratio)), velocity_ratio.shape)
+        raise UnsafeCommandError(
+            f"step {k} of {robot.joint_names[j]} is {steps[k, j]:.5f} rad in {dt} s: "
+            f"{velocity_ratio[k, j]:.2f} x its velocity limit {robot.limits.velocity[j]:.3f} rad/s"
+        )
+    accel_ratio = np.abs(np.diff(steps, axis=0)) / (robot.limits.acceleration * dt**2)
+    peak_accel = float(accel_ratio.max()) if accel_ratio.size else 0.0
+    if peak_accel > 1.0 + RATE_TOLERANCE:
+        k, j = np.unravel_index(int(np.argmax(accel_ratio)), accel_ratio.shape)
+        raise UnsafeCommandError(
+            f"sample {k + 1} of {robot.joint_names[j]} accelerates at {accel_ratio[k, j]:.2f} x its limit "
+            f"{robot.limits.acceleration[j]:.1f} rad/s^2 at dt = {dt} s"
+        )
+    return SafetyReport(
+        peak_velocity_ratio=float(velocity_ratio.max()),
+        peak_acceleration_ratio=peak_accel,
+        min_limit_distance=float(np.min(np.minimum(traj - lo, hi - traj))),
+        max_inequality_value=max_inequality,
+    )

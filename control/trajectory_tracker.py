@@ -1,0 +1,496 @@
+"""Kinematic tracking of a table trajectory with placo, at table height, force-bounded.
+
+:class:`TrajectoryTracker` turns a planar path on the table, (N, 2) or (N, 3)
+with the tool yaw, into a joint trajectory at a fixed rate. Each sample is one
+or more steps of placo's ``KinematicsSolver`` (a QP on the joint step dq):
+
+- soft tasks: tool position at the contact height, tool z axis down (palm-down
+  for the sponge; the yaw is free unless the path gives it), a weak posture
+  task and a regularisation;
+- hard constraints, always on: joint position limits (shrunk by a margin),
+  placo's per-step velocity limits, a box on the whole step of the sample that
+  keeps |qd| <= v_max and |qdd| <= a_max at the commanded rate and never moves
+  a joint faster than it can brake before its limit, the robot's joint
+  inequalities (iCub shoulder cables), and the contact-force bound.
+
+**Contact-force bound.** The sponge is a spring of stiffness k_s [N/m], so the
+normal force is f_n = k_s (h_t - z_tool) with h_t the table height (the sponge
+face touches the table at z_tool = h_t). The bound f_min <= f_n <= f_max is the
+tool-height band h_t - f_max / k_s <= z_tool <= h_t - f_min / k_s, and with
+z(q + dq) ~ z(q) + J_z dq it is two linear rows on the QP's step, rebuilt at
+every step. While the tool descends onto the table only the lower row (never
+press harder than f_max) is on; a bound the tool is already beyond only keeps it
+from moving farther out, so the band is entered without an infeasible QP.
+
+The motion starts at the current configuration: a minimum-jerk joint motion to
+a point ``approach_height`` above the first sample, a straight descent, then the
+wipe. The result passes :func:`~tableclean.control.command_safety.check_joint_trajectory`
+before it is returned.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass
+from typing import Literal, NamedTuple
+
+import numpy as np
+import placo
+from numpy.typing import ArrayLike, NDArray
+
+from tableclean.control.command_safety import SafetyReport, check_joint_trajectory
+from tableclean.control.placo_constraints import add_joint_inequalities, placo_joint_columns, to_placo_rows
+from tableclean.control.tool_placement import TOOL_DOWN, PlacementConfig, ToolPlacer, tilt_target
+from tableclean.errors import OutOfReachError, TrackingError, TrajectoryInputError
+from tableclean.robots.robot_model import RobotModel
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class SpongeContact:
+    """The tool as a linear spring on the table: f_n = k_s (h_t - z_tool), f_n >= 0.
+
+    Attributes:
+        stiffness: k_s [N/m]; 1000 N/m is a kitchen sponge, 1 cm of compression per 10 N.
+        force_min: lower bound [N]; 2 N keeps the sponge in contact over table bumps.
+        force_max: upper bound [N]; 10 N is a firm human wipe and within the iCub wrist torques.
+        force_target: force the tracker aims at [N]; mid-band, 6 N.
+    """
+
+    stiffness: float = 1000.0
+    force_min: float = 2.0
+    force_max: float = 10.0
+    force_target: float = 6.0
+
+    def __post_init__(self) -> None:
+        if not (self.stiffness > 0 and 0 <= self.force_min <= self.force_target <= self.force_max):
+            raise TrajectoryInputError(
+                "SpongeContact needs stiffness > 0 and 0 <= force_min <= force_target <= force_max; "
+                f"got {self}"
+            )
+
+    def height_band(self, table_height: float) -> tuple[float, float]:
+        """(z_min, z_max) of the tool [m] for which force_min <= f_n <= force_max."""
+        return (
+            table_height - self.force_max / self.stiffness,
+            table_height - self.force_min / self.stiffness,
+        )
+
+    def target_height(self, table_height: float) -> float:
+        """Tool height [m] that gives force_target."""
+        return table_height - self.force_target / self.stiffness
+
+    def normal_force(self, table_height: float, z_tool: FloatArray) -> FloatArray:
+        """f_n [N] at tool heights z_tool [m] (0 off the table), same shape as z_tool."""
+        return np.maximum(self.stiffness * (table_height - np.asarray(z_tool, dtype=float)), 0.0)
+
+
+@dataclass(frozen=True)
+class TrackerConfig:
+    """Settings of :class:`TrajectoryTracker`.
+
+    Attributes:
+        iterations_per_sample: most QP steps per sample; bounds the time of any input.
+        position_tolerance: stop iterating a sample below this tool position error [m].
+        orientation_tolerance: and below this tool-axis error [rad].
+        posture_weight: weak pull to the start posture, picks among exact solutions.
+        regularization: weight of the joint-step regularisation.
+        limit_margin: joint limits are shrunk by this [rad] so round-off never crosses them.
+        approach_height: the tool comes down onto the first sample from this high [m].
+        descent_speed: speed of that descent [m/s].
+        out_of_reach: ``clip`` points outside the reach band into it (with a warning and
+            a report), or ``refuse`` them with :class:`OutOfReachError`.
+        height_margin: table heights up to this far outside the workspace's range are
+            accepted [m]; farther ones are refused.
+    """
+
+    iterations_per_sample: int = 8
+    position_tolerance: float = 1e-4
+    orientation_tolerance: float = 2e-3
+    posture_weight: float = 1e-5
+    regularization: float = 1e-8
+    limit_margin: float = 1e-3
+    approach_height: float = 0.04
+    descent_speed: float = 0.05
+    out_of_reach: Literal["clip", "refuse"] = "clip"
+    height_margin: float = 0.02
+
+
+class ClipReport(NamedTuple):
+    """How much of the path was moved into the reach band.
+
+    Attributes:
+        count: number of clipped samples.
+        max_distance: largest move [m].
+    """
+
+    count: int
+    max_distance: float
+
+
+class TrackedTrajectory(NamedTuple):
+    """A safe joint trajectory and what the tool does along it. M samples at period dt.
+
+    Attributes:
+        t: (M,) sample times [s], from 0.
+        q: (M, n) joint values [rad]; q[0] is the configuration the motion starts from.
+        dt: sample period [s].
+        wipe_start: index of the first wipe sample; before it, approach and descent.
+        target_positions: (M, 3) commanded tool positions [m] (root frame).
+        tool_positions: (M, 3) tool positions reached, forward kinematics of q [m].
+        position_errors: (M,) distance between the two [m].
+        axis_errors: (M,) angle of the tool z axis from straight down [rad].
+        yaw_errors: (M,) tool yaw error [rad] where the path gives yaw, else zeros.
+        normal_forces: (M,) spring-model contact force f_n [N].
+        clip: how much of the path was clipped into reach.
+        safety: margins from the safety check.
+    """
+
+    t: FloatArray
+    q: FloatArray
+    dt: float
+    wipe_start: int
+    target_positions: FloatArray
+    tool_positions: FloatArray
+    position_errors: FloatArray
+    axis_errors: FloatArray
+    yaw_errors: FloatArray
+    normal_forces: FloatArray
+    clip: ClipReport
+    safety: SafetyReport
+
+    @property
+    def wipe(self) -> slice:
+        """The samples of the wipe itself, for metrics."""
+        return slice(self.wipe_start, len(self.t))
+
+
+def yaw_rotation(yaw: float) -> FloatArray:
+    """Tool rotation (3, 3) pointing down with its x axis at ``yaw`` [rad] from the root x axis."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    return np.array([[c, s, 0.0], [s, -c, 0.0], [0.0, 0.0, -1.0]])
+
+
+def minimum_jerk(q_from: FloatArray, q_to: FloatArray, robot: RobotModel, dt: float) -> FloatArray:
+    """Joint-space minimum-jerk motion at rest at both ends, inside the rate limits.
+
+    The duration T is the smallest multiple of dt with peak velocity 1.875 |dq| / T
+    <= v_max and peak acceleration 5.774 |dq| / T^2 <= a_max on every joint (the
+    peaks of s(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5), with 10 % slack for the
+    sampling.
+
+    Returns:
+        (K, n) samples from q_from to q_to inclusive, K >= 2.
+    """
+    delta = np.abs(q_to - q_from)
+    duration = max(
+        float(np.max(1.875 * delta / robot.limits.velocity)),
+        float(np.max(np.sqrt(5.7735 * delta / robot.limits.acceleration))),
+        dt,
+    )
+    steps = max(2, math.ceil(1.1 * duration / dt))
+    tau = np.linspace(0.0, 1.0, steps + 1)[:, None]
+    s = 10 * tau**3 - 15 * tau**4 + 6 * tau**5
+    return np.asarray(q_from + s * (q_to - q_from), dtype=float)
+
+
+def braking_step(distance: FloatArray, a_step: FloatArray) -> FloatArray:
+    """Largest step [rad] toward a limit ``distance`` away from which the joint can still stop.
+
+    Steps may shrink by at most A = a_max dt^2 per sample, so from a step s the
+    joint covers s + (s - A) + (s - 2A) + ... <= f(s) = s^2 / (2 A) + s before it
+    stops. The bound is the root of f(s) = distance. It is recursively feasible:
+    f(s - A) = f(s) - s - A / 2, so a step that kept the joint able to stop
+    leaves a decelerated next step that still does.
+
+    Args:
+        distance: (n,) distance to the limit [rad], >= 0.
+        a_step: (n,) A = a_max dt^2 [rad].
+    """
+    d = np.maximum(distance, 0.0)
+    return np.asarray(a_step * (np.sqrt(1.0 + 2.0 * d / a_step) - 1.0), dtype=float)
+
+
+class TrajectoryTracker:
+    """Tracks table paths for one robot with a reused placo solver.
+
+    Args:
+        robot: the robot model.
+        contact: the tool's spring model and force bounds.
+        config: solver and safety settings.
+    """
+
+    def __init__(
+        self, robot: RobotModel, contact: SpongeContact | None = None, config: TrackerConfig | None = None
+    ) -> None:
+        self.robot = robot
+        self.contact = contact or SpongeContact()
+        self.config = config or TrackerConfig()
+        cfg = self.config
+        self._placer = ToolPlacer(robot, PlacementConfig(max_iterations=100))
+        self._placo = robot.make_placo_robot()
+        lo, hi = robot.limits.lower + cfg.limit_margin, robot.limits.upper - cfg.limit_margin
+        for name, low, high in zip(robot.joint_names, lo, hi, strict=True):
+            self._placo.set_joint_limits(name, float(low), float(high))
+        self._lo, self._hi = lo, hi
+        self._columns = placo_joint_columns(robot, self._placo)
+        solver = placo.KinematicsSolver(self._placo)
+        solver.mask_fbase(True)
+        solver.enable_joint_limits(True)
+        solver.enable_velocity_limits(True)
+        self._position = solver.add_position_task(robot.tool_frame, np.zeros(3))
+        self._position.configure("tool_position", "soft", 1.0)
+        self._orientation = solver.add_orientation_task(robot.tool_frame, np.eye(3))
+        self._orientation.configure("tool_orientation", "soft", 1.0)
+        self._posture = solver.add_joints_task()
+        self._posture.configure("posture", "soft", cfg.posture_weight)
+        solver.add_regularization_task(cfg.regularization)
+        self._inequalities = add_joint_inequalities(solver, robot, self._placo)
+        n = robot.nq
+        box_rows = np.vstack([np.eye(n), -np.eye(n)])
+        self._box = solver.add_joint_space_half_spaces_constraint(
+            to_placo_rows(robot, self._placo, box_rows), np.zeros(2 * n)
+        )
+        self._box.configure("rate_box", "hard", 1.0)
+        self._force_rows = np.zeros((2, len(self._placo.state.q)))
+        self._force = solver.add_joint_space_half_spaces_constraint(self._force_rows, np.zeros(2))
+        self._force.configure("contact_force_band", "hard", 1.0)
+        self._solver = solver
+
+    # --- input checks ------------------------------------------------------------
+
+    def _checked_path(self, path: ArrayLike) -> tuple[FloatArray, FloatArray | None, ClipReport]:
+        arr = np.asarray(path, dtype=float)
+        if arr.ndim != 2 or arr.shape[1] not in (2, 3):
+            raise TrajectoryInputError(
+                f"a table path must have shape (N, 2) [m] or (N, 3) [m, m, rad]; got {arr.shape}"
+            )
+        if arr.shape[0] < 2:
+            raise TrajectoryInputError(f"a table path needs at least 2 samples; got {arr.shape[0]}")
+        if not np.isfinite(arr).all():
+            raise TrajectoryInputError(
+                "the table path has non-finite values at samples "
+                f"{np.flatnonzero(~np.isfinite(arr).all(axis=1))[:5].tolist()}"
+            )
+        ws = self.robot.workspace
+        xy = arr[:, :2]
+        clipped = np.column_stack([np.clip(xy[:, 0], *ws.reach_x), np.clip(xy[:, 1], *ws.reach_y)])
+        moved = np.linalg.norm(clipped - xy, axis=1)
+        report = ClipReport(int(np.count_nonzero(moved > 0)), float(moved.max()))
+        if report.count:
+            message = (
+                f"{report.count} of {len(xy)} path samples lie outside the reach band of {self.robot.name} "
+                f"(x in {ws.reach_x}, y in {ws.reach_y}) by up to {report.max_distance:.3f} m"
+            )
+            if self.config.out_of_reach == "refuse":
+                raise OutOfReachError(message + "; pass out_of_reach='clip' to clip them into the band")
+            warnings.warn(message + "; clipped into the band", stacklevel=3)
+        yaw = arr[:, 2].copy() if arr.shape[1] == 3 else None
+        return clipped, yaw, report
+
+    def _checked_height(self, table_height: float) -> float:
+        h = float(table_height)
+        heights = self.robot.workspace.heights
+        lo, hi = min(heights) - self.config.height_margin, max(heights) + self.config.height_margin
+        if not (math.isfinite(h) and lo <= h <= hi):
+            raise OutOfReachError(
+                f"table height {table_height} m is outside what {self.robot.name} reaches "
+                f"([{lo:.3f}, {hi:.3f}] m)"
+            )
+        return h
+
+    @staticmethod
+    def _checked_dt(n: int, duration: float | None, dt: float | None) -> float:
+        if (duration is None) == (dt is None):
+            raise TrajectoryInputError("give exactly one of duration [s] or dt [s]")
+        step = float(dt) if dt is not None else float(duration) / (n - 1)  # type: ignore[arg-type]
+        if not (math.isfinite(step) and 1e-4 <= step <= 1.0):
+            raise TrajectoryInputError(f"the sample period must be in [1e-4, 1] s; got {step} s")
+        return step
+
+    # --- tracking ----------------------------------------------------------------
+
+    def track(
+        self,
+        path: ArrayLike,
+        table_height: float,
+        *,
+        duration: float | None = None,
+        dt: float | None = None,
+        q_start: ArrayLike | None = None,
+    ) -> TrackedTrajectory:
+        """Track a table path from the current configuration.
+
+        Args:
+            path: (N, 2) table points (x, y) [m] in the root frame, or (N, 3) with the
+                tool yaw [rad] (angle of the tool x axis from the root x axis).
+            table_height: h_t, the table plane z [m].
+            duration: time of the wipe from its first to its last sample [s]; or
+            dt: the sample period [s].
+            q_start: (n,) the robot's configuration now [rad], inside the limits;
+                default the neutral configuration.
+
+        Returns:
+            the safe joint trajectory at period dt: approach, descent, then the wipe.
+
+        Raises:
+            TrajectoryInputError: bad shape, non-finite values, fewer than 2 samples, bad timing.
+            OutOfReachError: a table height out of reach, or points out of reach with ``refuse``.
+            TrackingError: the QP became infeasible; carries the tick and the last safe q.
+            UnsafeCommandError: the result failed the safety check (never returned).
+        """
+        robot, cfg = self.robot, self.config
+        xy, yaw, clip = self._checked_path(path)
+        h = self._checked_height(table_height)
+        step = self._checked_dt(len(xy), duration, dt)
+        q0 = robot.check_q(robot.neutral() if q_start is None else q_start, name="q_start")
+
+        z_contact = self.contact.target_height(h)
+        first = np.array([xy[0, 0], xy[0, 1], z_contact])
+        above = first + np.array([0.0, 0.0, cfg.approach_height])
+        axis0 = yaw_rotation(yaw[0])[:, 2] if yaw is not None else TOOL_DOWN
+        q_above = self._placer.place(above, tool_axis=axis0, q_start=q0).q
+        approach = minimum_jerk(q0, np.clip(q_above, self._lo, self._hi), robot, step)
+
+        n_descent = max(2, math.ceil(cfg.approach_height / (cfg.descent_speed * step)))
+        s = np.linspace(0.0, 1.0, n_descent + 1)[1:, None]
+        s = 10 * s**3 - 15 * s**4 + 6 * s**5
+        descent = above + s * (first - above)
+        targets = np.vstack([descent, np.column_stack([xy, np.full(len(xy), z_contact)])])
+        yaws = None if yaw is None else np.concatenate([np.full(n_descent, yaw[0]), yaw])
+        wipe_start = len(approach) + n_descent
+
+        q_tracked = self._track_points(approach, targets, yaws, h, step, wipe_start - len(approach))
+        q_all = np.vstack([approach, q_tracked])
+        approach_targets = np.array([robot.tool_pose(q)[:3, 3] for q in approach])
+        safety = check_joint_trajectory(robot, q_all, step, q0)
+        return self._report(
+            q_all, np.vstack([approach_targets, targets]), yaws, h, step, wipe_start, clip, safety
+        )
+
+    def _track_points(
+        self,
+        approach: FloatArray,
+        targets: FloatArray,
+        yaws: FloatArray | None,
+        table_height: float,
+        dt: float,
+        n_descent: int,
+    ) -> FloatArray:
+        """QP tracking of (K, 3) targets after the approach; returns (K, n) joint values."""
+        robot, cfg = self.robot, self.config
+        v_step = robot.limits.velocity * dt
+        a_step = robot.limits.acceleration * dt**2
+        q_prev, q_prev2 = approach[-1], approach[-2]
+        robot.set_placo_q(self._placo, q_prev)
+        self._posture.set_joints(dict(zip(robot.joint_names, map(float, approach[0]), strict=True)))
+        self._solver.dt = dt
+        z_lo, z_hi = self.contact.height_band(table_height)
+        out = np.empty((len(targets), robot.nq))
+        for k, target in enumerate(targets):
+            # the whole step of this sample: velocity and acceleration at the commanded
+            # rate, and slow enough to stop before a joint limit (braking_step)
+            centre = q_prev + (q_prev - q_prev2)
+            upper = np.minimum(q_prev + v_step, centre + a_step)
+            lower = np.maximum(q_prev - v_step, centre - a_step)
+            upper = np.minimum(upper, q_prev + braking_step(self._hi - q_prev, a_step))
+            lower = np.maximum(lower, q_prev - braking_step(q_prev - self._lo, a_step))
+            self._box.b = np.concatenate([upper, -lower])
+            if self._inequalities is not None:
+                # the same braking rule on each row r = a . q of A q <= b, whose rate can
+                # change by at most sum |a_i| A_i per sample
+                rows = robot.joint_inequalities
+                r_prev = rows.A @ q_prev
+                slack = rows.b - r_prev
+                self._inequalities.b = np.minimum(
+                    rows.b, r_prev + braking_step(slack, np.abs(rows.A) @ a_step)
+                )
+            self._position.target_world = target
+            in_contact = k >= n_descent
+            for _ in range(cfg.iterations_per_sample):
+                T = self._placo.get_T_world_frame(robot.tool_frame)
+                if yaws is None:
+                    self._orientation.R_world_frame = tilt_target(T[:3, :3], TOOL_DOWN)
+                else:
+                    self._orientation.R_world_frame = yaw_rotation(float(yaws[k]))
+                self._set_force_band(T[2, 3], z_lo, z_hi if in_contact else np.inf, a_step)
+                try:
+                    self._solver.solve(True)
+                except RuntimeError as exc:
+                    raise TrackingError(
+                        f"{robot.name}: the tracking QP failed at sample {k} ({exc}); the motion stops "
+                        "at the last safe configuration (TrackingError.q_safe)",
+                        tick=len(approach) + k,
+                        q_safe=q_prev.copy(),
+                    ) from exc
+                self._placo.update_kinematics()
+                T = self._placo.get_T_world_frame(robot.tool_frame)
+                in_band = z_lo <= T[2, 3] <= (z_hi if in_contact else np.inf)
+                if (
+                    in_band
+                    and np.linalg.norm(T[:3, 3] - target) < cfg.position_tolerance
+                    and np.arccos(np.clip(-T[2, 2], -1.0, 1.0)) < cfg.orientation_tolerance
+                ):
+                    break
+            q = robot.placo_q(self._placo)
+            out[k] = q
+            q_prev2, q_prev = q_prev, q
+        return out
+
+    def _set_force_band(self, z: float, z_lo: float, z_hi: float, a_step: FloatArray) -> None:
+        """Rows J_z q' <= z_up - z + J_z q and -J_z q' <= -(z_down - z + J_z q) on placo's q.
+
+        z_up and z_down are how far the tool may go this step: toward a bound, no
+        farther than it can brake before it (the rate of z changes by at most
+        sum |J_z,i| A_i per step); beyond a bound, no farther out, so the step
+        dq = 0 always satisfies both rows and the band is entered over several
+        samples instead of making the QP infeasible.
+        """
+        J_z = self._placo.frame_jacobian(self.robot.tool_frame, "local_world_aligned")[2, 6:]
+        q = self._placo.state.q[self._columns]
+        capacity = float(np.abs(J_z) @ a_step)
+        self._force_rows[0, self._columns] = J_z
+        self._force_rows[1, self._columns] = -J_z
+        self._force.A = self._force_rows
+        # an inactive upper bound (z_hi = inf) is a row 1 m away, so the problem keeps its shape
+        up = min(z + float(braking_step(np.array([z_hi - z]), np.array([capacity]))[0]), z + 1.0)
+        down = z - float(braking_step(np.array([z - z_lo]), np.array([capacity]))[0])
+        z_up, z_down = max(min(z_hi, up), z), min(max(z_lo, down), z)
+        self._force.b = np.array([z_up - z + J_z @ q, -(z_down - z + J_z @ q)])
+
+    def _report(
+        self,
+        q: FloatArray,
+        targets: FloatArray,
+        yaws: FloatArray | None,
+        table_height: float,
+        dt: float,
+        wipe_start: int,
+        clip: ClipReport,
+        safety: SafetyReport,
+    ) -> TrackedTrajectory:
+        poses = np.array([self.robot.tool_pose(qk) for qk in q])
+        tool = poses[:, :3, 3]
+        axis_errors = np.arccos(np.clip(-poses[:, 2, 2], -1.0, 1.0))
+        yaw_errors = np.zeros(len(q))
+        if yaws is not None:
+            achieved = np.arctan2(poses[:, 1, 0], poses[:, 0, 0])
+            n_tracked = len(yaws)
+            wrapped = np.angle(np.exp(1j * (achieved[-n_tracked:] - yaws)))
+            yaw_errors[-n_tracked:] = np.abs(wrapped)
+        return TrackedTrajectory(
+            t=np.arange(len(q)) * dt,
+            q=q,
+            dt=dt,
+            wipe_start=wipe_start,
+            target_positions=targets,
+            tool_positions=tool,
+            position_errors=np.linalg.norm(tool - targets, axis=1),
+            axis_errors=axis_errors,
+            yaw_errors=yaw_errors,
+            normal_forces=self.contact.normal_force(table_height, tool[:, 2]),
+            clip=clip,
+            safety=safety,
+        )

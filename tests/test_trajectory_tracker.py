@@ -1,0 +1,176 @@
+"""Kinematic tracking at table height: accuracy, force band, limits, bad input."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from wipe_paths import circle, zigzag
+
+from tableclean.control import SpongeContact, TrackerConfig, TrajectoryTracker
+from tableclean.errors import OutOfReachError, TableCleanError, TrajectoryInputError
+from tableclean.robots import ICubArmModel, KukaLwrModel
+
+ROBOTS = {"right": ICubArmModel("right"), "left": ICubArmModel("left"), "kuka": KukaLwrModel()}
+TRACKERS = {name: TrajectoryTracker(robot) for name, robot in ROBOTS.items()}
+CASES = [
+    (arm, h, shape)
+    for arm in ("right", "left")
+    for h in (-0.05, -0.10, -0.15)
+    for shape in ("circle", "zigzag")
+]
+
+
+def _check_tracking(name: str, path: np.ndarray, height: float) -> None:
+    robot, tracker = ROBOTS[name], TRACKERS[name]
+    result = tracker.track(path, height, duration=10.0)
+    wipe = result.wipe
+    errors = result.position_errors[wipe]
+    assert np.median(errors) < 1e-3 and errors.max() < 3e-3
+    assert result.axis_errors[wipe].max() < 0.02  # sponge or brush stays down
+    # the planar path is the one asked for, at the contact height of the target force
+    np.testing.assert_allclose(result.target_positions[wipe][:, :2], path)
+    # zero joint-limit and shoulder-constraint violations
+    assert np.all(result.q >= robot.limits.lower) and np.all(result.q <= robot.limits.upper)
+    assert np.all(robot.joint_inequalities.violation(result.q) <= 0.0)
+    forces = result.normal_forces[wipe]
+    assert forces.min() >= tracker.contact.force_min and forces.max() <= tracker.contact.force_max
+    assert result.safety.peak_velocity_ratio <= 1.0 + 1e-6
+
+
+@pytest.mark.parametrize(("arm", "height", "shape"), CASES)
+def test_icub_tracks_circle_and_zigzag_wipes_at_paper_heights(arm: str, height: float, shape: str) -> None:
+    path = (circle if shape == "circle" else zigzag)(ROBOTS[arm])
+    _check_tracking(arm, path, height)
+
+
+@pytest.mark.parametrize("shape", ["circle", "zigzag"])
+def test_kuka_brush_tracks_wipes_on_its_table(shape: str) -> None:
+    robot = ROBOTS["kuka"]
+    _check_tracking("kuka", (circle if shape == "circle" else zigzag)(robot), 0.0)
+
+
+def test_kuka_brush_follows_a_given_yaw() -> None:
+    robot = ROBOTS["kuka"]
+    path = zigzag(robot)
+    yaw = np.pi + 0.4 * np.sin(np.linspace(0.0, 2.0 * np.pi, len(path)))
+    result = TRACKERS["kuka"].track(np.column_stack([path, yaw]), 0.0, duration=10.0)
+    assert result.yaw_errors[result.wipe].max() < 0.02
+    assert np.median(result.position_errors[result.wipe]) < 1e-3
+
+
+def test_first_sample_is_the_current_configuration_and_motion_starts_at_rest() -> None:
+    robot = ROBOTS["right"]
+    q_start = robot.neutral()
+    q_start[3] -= 0.2
+    result = TRACKERS["right"].track(circle(robot), -0.10, dt=0.05, q_start=q_start)
+    np.testing.assert_array_equal(result.q[0], q_start)
+    assert np.abs(result.q[1] - result.q[0]).max() < 1e-3  # minimum jerk starts at rest
+    assert result.t[1] == pytest.approx(0.05)
+
+
+def test_tool_height_stays_near_the_force_band_through_huge_jumps() -> None:
+    # a narrow band (5.5-6.5 N) and a path that jumps 20 cm across the table every
+    # 20 samples: the position task lags behind the jumps, the linearised height
+    # rows keep the spring force within 2 N of the band (first-order guarantee)
+    robot = ROBOTS["right"]
+    contact = SpongeContact(force_min=5.5, force_target=6.0, force_max=6.5)
+    tracker = TrajectoryTracker(robot, contact)
+    path = circle(robot)
+    path[::20] = [robot.workspace.reach_x[0], robot.workspace.reach_y[1]]
+    result = tracker.track(path, -0.10, duration=10.0)
+    assert result.position_errors[result.wipe].max() > 0.05  # the jumps were not tracked exactly
+    forces = result.normal_forces[result.wipe]
+    assert forces.min() >= 5.5 - 2.0 and forces.max() <= 6.5 + 2.0
+    assert np.mean((forces >= 5.5 - 1e-2) & (forces <= 6.5 + 1e-2)) > 0.8
+    # the same band on the smooth circle holds exactly
+    smooth = tracker.track(circle(robot), -0.10, duration=10.0).normal_forces
+    assert smooth[-200:].min() >= 5.5 - 1e-3 and smooth[-200:].max() <= 6.5 + 1e-3
+    with pytest.raises(TrajectoryInputError, match="force_min <= force_target <= force_max"):
+        SpongeContact(force_target=30.0)
+
+
+def test_points_off_the_table_are_clipped_with_a_warning_and_a_report() -> None:
+    robot = ROBOTS["right"]
+    path = circle(robot)
+    path[50:60, 1] = 0.6  # 35 cm beyond the reach band
+    with pytest.warns(UserWarning, match="outside the reach band"):
+        result = TRACKERS["right"].track(path, -0.10, duration=10.0)
+    assert result.clip.count == 10 and result.clip.max_distance == pytest.approx(0.35)
+    assert np.all(result.target_positions[:, 1] <= robot.workspace.reach_y[1] + 1e-12)
+
+
+def test_points_off_the_table_can_be_refused() -> None:
+    robot = ROBOTS["right"]
+    tracker = TrajectoryTracker(robot, config=TrackerConfig(out_of_reach="refuse"))
+    path = circle(robot)
+    path[0, 0] = -2.0
+    with pytest.raises(OutOfReachError, match="out_of_reach='clip'"):
+        tracker.track(path, -0.10, duration=10.0)
+
+
+@pytest.mark.parametrize(
+    ("path", "match"),
+    [
+        (np.zeros((0, 2)), "at least 2 samples"),
+        (np.zeros((1, 2)), "at least 2 samples"),
+        (np.zeros((10, 4)), r"shape \(N, 2\)"),
+        (np.zeros(10), r"shape \(N, 2\)"),
+        (np.full((10, 2), np.nan), "non-finite"),
+        (np.full((10, 2), np.inf), "non-finite"),
+    ],
+)
+def test_bad_paths_are_refused_with_the_package_error(path: np.ndarray, match: str) -> None:
+    with pytest.raises(TrajectoryInputError, match=match):
+        TRACKERS["right"].track(path, -0.10, duration=5.0)
+
+
+@pytest.mark.parametrize("height", [0.5, -0.6, np.nan, np.inf])
+def test_table_heights_out_of_reach_are_refused(height: float) -> None:
+    with pytest.raises(OutOfReachError, match="table height"):
+        TRACKERS["left"].track(circle(ROBOTS["left"]), height, duration=5.0)
+
+
+def test_timing_must_be_exactly_one_positive_value() -> None:
+    path = circle(ROBOTS["right"])
+    with pytest.raises(TrajectoryInputError, match="exactly one"):
+        TRACKERS["right"].track(path, -0.1)
+    with pytest.raises(TrajectoryInputError, match="exactly one"):
+        TRACKERS["right"].track(path, -0.1, duration=5.0, dt=0.05)
+    with pytest.raises(TrajectoryInputError, match="sample period"):
+        TRACKERS["right"].track(path, -0.1, dt=-1.0)
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    points=st.lists(
+        st.tuples(
+            st.one_of(st.floats(-3.0, 3.0), st.sampled_from([np.nan, np.inf, -np.inf, 1e6])),
+            st.one_of(st.floats(-3.0, 3.0), st.sampled_from([np.nan, np.inf])),
+        ),
+        min_size=0,
+        max_size=30,
+    ),
+    height=st.one_of(st.floats(-0.5, 0.5), st.sampled_from([np.nan, -0.1])),
+    arm=st.sampled_from(["right", "left"]),
+)
+def test_fuzzed_paths_never_give_an_unsafe_command(
+    points: list[tuple[float, float]], height: float, arm: str
+) -> None:
+    robot, tracker = ROBOTS[arm], TRACKERS[arm]
+    path = np.array(points, dtype=float).reshape(-1, 2)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)
+            result = tracker.track(path, height, dt=0.05)
+    except TableCleanError:
+        return  # refused with the package's error: fine
+    q = result.q
+    assert np.isfinite(q).all()
+    assert np.all(q >= robot.limits.lower) and np.all(q <= robot.limits.upper)
+    assert np.all(robot.joint_inequalities.violation(q) <= 1e-9)
+    step = np.abs(np.diff(q, axis=0)) / (robot.limits.velocity * result.dt)
+    assert step.max() <= 1.0 + 1e-6
