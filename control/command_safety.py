@@ -91,9 +91,9 @@ def check_joint_trajectory(
         k, row = np.argwhere(inequality > POSITION_TOLERANCE)[0]
         raise UnsafeCommandError(f"sample {k} violates {robot.joint_inequalities.names[row]}")
 
-    start = current[None, :] if start_at_rest else traj[:1]
-    steps = np.diff(np.concatenate([start, traj]), axis=0)  # steps[0] = 0 from rest
-    velocity_ratio = np.abs(steps) / (robot.limits.velocity * dt)
+    # at rest, the step into sample 0 is a zero step, so the first move is an acceleration too
+    steps = np.diff(np.concatenate([current[None, :], traj]) if start_at_rest else traj, axis=0)
+    velocity_ratio = np.abs(steps) / (robot.limits.velocity * dt) if len(steps) else np.zeros((1, n))
     if velocity_ratio.max() > 1.0 + RATE_TOLERANCE:
         k, j = np.unravel_index(int(np.argmax(velocity_ratio)), velocity_ratio.shape)
         raise UnsafeCommandError(

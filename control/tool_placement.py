@@ -10,6 +10,7 @@ cable constraints).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -89,13 +90,17 @@ def tilt_target(R_root_tool: FloatArray, axis: FloatArray) -> FloatArray:
         (3, 3) target rotation.
     """
     z = R_root_tool[:, 2]
-    v = np.cross(z, axis)
-    s, c = float(np.linalg.norm(v)), float(z @ axis)
+    # cross product and norms written out: np.cross costs ~20 us on 3-vectors
+    v = np.array(
+        [z[1] * axis[2] - z[2] * axis[1], z[2] * axis[0] - z[0] * axis[2], z[0] * axis[1] - z[1] * axis[0]]
+    )
+    s = math.sqrt(float(v @ v))
+    c = float(z @ axis)
     if s < 1e-12:
         if c > 0.0:
             return R_root_tool.copy()
         return axis_angle_matrix(R_root_tool[:, 0], np.pi) @ R_root_tool  # opposite: half a turn
-    return axis_angle_matrix(np.asarray(v / s, dtype=float), float(np.arctan2(s, c))) @ R_root_tool
+    return axis_angle_matrix(v / s, math.atan2(s, c)) @ R_root_tool
 
 
 class ToolPlacer:

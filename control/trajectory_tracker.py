@@ -31,6 +31,7 @@ before it is returned.
 from __future__ import annotations
 
 import math
+import time
 import warnings
 from dataclasses import dataclass
 from typing import Literal, NamedTuple
@@ -146,6 +147,8 @@ class TrackedTrajectory(NamedTuple):
         normal_forces: (M,) spring-model contact force f_n [N].
         clip: how much of the path was clipped into reach.
         safety: margins from the safety check.
+        tick_seconds: (M,) wall time of the QP steps of each sample [s]; 0 in the
+            joint-space approach.
     """
 
     t: FloatArray
@@ -160,6 +163,7 @@ class TrackedTrajectory(NamedTuple):
     normal_forces: FloatArray
     clip: ClipReport
     safety: SafetyReport
+    tick_seconds: FloatArray
 
     @property
     def wipe(self) -> slice:
@@ -211,6 +215,13 @@ def braking_step(distance: FloatArray, a_step: FloatArray) -> FloatArray:
     """
     d = np.maximum(distance, 0.0)
     return np.asarray(a_step * (np.sqrt(1.0 + 2.0 * d / a_step) - 1.0), dtype=float)
+
+
+def _braking_scalar(distance: float, a_step: float) -> float:
+    """:func:`braking_step` for one float, without numpy's per-call overhead."""
+    if distance == math.inf:
+        return math.inf
+    return a_step * (math.sqrt(1.0 + 2.0 * max(distance, 0.0) / a_step) - 1.0)
 
 
 class TrajectoryTracker:
@@ -362,13 +373,14 @@ class TrajectoryTracker:
         yaws = None if yaw is None else np.concatenate([np.full(n_descent, yaw[0]), yaw])
         wipe_start = len(approach) + n_descent
 
-        q_tracked = self._track_points(approach, targets, yaws, h, step, wipe_start - len(approach))
+        q_tracked, ticks = self._track_points(approach, targets, yaws, h, step, n_descent)
         q_all = np.vstack([approach, q_tracked])
         approach_targets = np.array([robot.tool_pose(q)[:3, 3] for q in approach])
         safety = check_joint_trajectory(robot, q_all, step, q0)
-        return self._report(
+        report = self._report(
             q_all, np.vstack([approach_targets, targets]), yaws, h, step, wipe_start, clip, safety
         )
+        return report._replace(tick_seconds=np.concatenate([np.zeros(len(approach)), ticks]))
 
     def _track_points(
         self,
@@ -378,8 +390,12 @@ class TrajectoryTracker:
         table_height: float,
         dt: float,
         n_descent: int,
-    ) -> FloatArray:
-        """QP tracking of (K, 3) targets after the approach; returns (K, n) joint values."""
+    ) -> tuple[FloatArray, FloatArray]:
+        """QP tracking of (K, 3) targets after the approach.
+
+        Returns:
+            (K, n) joint values [rad] and (K,) wall time of each sample's QP steps [s].
+        """
         robot, cfg = self.robot, self.config
         v_step = robot.limits.velocity * dt
         a_step = robot.limits.acceleration * dt**2
@@ -388,34 +404,37 @@ class TrajectoryTracker:
         self._posture.set_joints(dict(zip(robot.joint_names, map(float, approach[0]), strict=True)))
         self._solver.dt = dt
         z_lo, z_hi = self.contact.height_band(table_height)
+        rows = robot.joint_inequalities
+        row_capacity = np.abs(rows.A) @ a_step
+        cos_tolerance = math.cos(cfg.orientation_tolerance)
+        tolerance_sq = cfg.position_tolerance**2
         out = np.empty((len(targets), robot.nq))
+        ticks = np.empty(len(targets))
         for k, target in enumerate(targets):
+            tick_start = time.perf_counter()
             # the whole step of this sample: velocity and acceleration at the commanded
             # rate, and slow enough to stop before a joint limit (braking_step)
-            centre = q_prev + (q_prev - q_prev2)
-            upper = np.minimum(q_prev + v_step, centre + a_step)
-            lower = np.maximum(q_prev - v_step, centre - a_step)
-            upper = np.minimum(upper, q_prev + braking_step(self._hi - q_prev, a_step))
-            lower = np.maximum(lower, q_prev - braking_step(q_prev - self._lo, a_step))
-            self._box.b = np.concatenate([upper, -lower])
+            drift = q_prev - q_prev2
+            upper = np.minimum(np.minimum(v_step, drift + a_step), braking_step(self._hi - q_prev, a_step))
+            lower = np.minimum(np.minimum(v_step, a_step - drift), braking_step(q_prev - self._lo, a_step))
+            self._box.b = np.concatenate([q_prev + upper, lower - q_prev])
             if self._inequalities is not None:
                 # the same braking rule on each row r = a . q of A q <= b, whose rate can
                 # change by at most sum |a_i| A_i per sample
-                rows = robot.joint_inequalities
                 r_prev = rows.A @ q_prev
-                slack = rows.b - r_prev
                 self._inequalities.b = np.minimum(
-                    rows.b, r_prev + braking_step(slack, np.abs(rows.A) @ a_step)
+                    rows.b, r_prev + braking_step(rows.b - r_prev, row_capacity)
                 )
             self._position.target_world = target
-            in_contact = k >= n_descent
+            tx, ty, tz = float(target[0]), float(target[1]), float(target[2])
+            z_top = z_hi if k >= n_descent else math.inf
+            R_fixed = None if yaws is None else yaw_rotation(float(yaws[k]))
+            T = self._placo.get_T_world_frame(robot.tool_frame)
             for _ in range(cfg.iterations_per_sample):
-                T = self._placo.get_T_world_frame(robot.tool_frame)
-                if yaws is None:
-                    self._orientation.R_world_frame = tilt_target(T[:3, :3], TOOL_DOWN)
-                else:
-                    self._orientation.R_world_frame = yaw_rotation(float(yaws[k]))
-                self._set_force_band(T[2, 3], z_lo, z_hi if in_contact else np.inf, a_step)
+                self._orientation.R_world_frame = (
+                    tilt_target(T[:3, :3], TOOL_DOWN) if R_fixed is None else R_fixed
+                )
+                self._set_force_band(float(T[2, 3]), z_lo, z_top, a_step)
                 try:
                     self._solver.solve(True)
                 except RuntimeError as exc:
@@ -427,17 +446,18 @@ class TrajectoryTracker:
                     ) from exc
                 self._placo.update_kinematics()
                 T = self._placo.get_T_world_frame(robot.tool_frame)
-                in_band = z_lo <= T[2, 3] <= (z_hi if in_contact else np.inf)
+                x, y, z = float(T[0, 3]), float(T[1, 3]), float(T[2, 3])
                 if (
-                    in_band
-                    and np.linalg.norm(T[:3, 3] - target) < cfg.position_tolerance
-                    and np.arccos(np.clip(-T[2, 2], -1.0, 1.0)) < cfg.orientation_tolerance
+                    z_lo <= z <= z_top
+                    and (x - tx) ** 2 + (y - ty) ** 2 + (z - tz) ** 2 < tolerance_sq
+                    and -T[2, 2] > cos_tolerance
                 ):
                     break
-            q = robot.placo_q(self._placo)
+            q = self._placo.state.q[self._columns]
             out[k] = q
+            ticks[k] = time.perf_counter() - tick_start
             q_prev2, q_prev = q_prev, q
-        return out
+        return out, ticks
 
     def _set_force_band(self, z: float, z_lo: float, z_hi: float, a_step: FloatArray) -> None:
         """Rows J_z q' <= z_up - z + J_z q and -J_z q' <= -(z_down - z + J_z q) on placo's q.
@@ -449,16 +469,16 @@ class TrajectoryTracker:
         samples instead of making the QP infeasible.
         """
         J_z = self._placo.frame_jacobian(self.robot.tool_frame, "local_world_aligned")[2, 6:]
-        q = self._placo.state.q[self._columns]
+        Jq = float(J_z @ self._placo.state.q[self._columns])
         capacity = float(np.abs(J_z) @ a_step)
         self._force_rows[0, self._columns] = J_z
         self._force_rows[1, self._columns] = -J_z
         self._force.A = self._force_rows
         # an inactive upper bound (z_hi = inf) is a row 1 m away, so the problem keeps its shape
-        up = min(z + float(braking_step(np.array([z_hi - z]), np.array([capacity]))[0]), z + 1.0)
-        down = z - float(braking_step(np.array([z - z_lo]), np.array([capacity]))[0])
+        up = min(z + _braking_scalar(z_hi - z, capacity), z + 1.0)
+        down = z - _braking_scalar(z - z_lo, capacity)
         z_up, z_down = max(min(z_hi, up), z), min(max(z_lo, down), z)
-        self._force.b = np.array([z_up - z + J_z @ q, -(z_down - z + J_z @ q)])
+        self._force.b = np.array([z_up - z + Jq, z - z_down - Jq])
 
     def _report(
         self,
@@ -493,4 +513,5 @@ class TrajectoryTracker:
             normal_forces=self.contact.normal_force(table_height, tool[:, 2]),
             clip=clip,
             safety=safety,
+            tick_seconds=np.zeros(len(q)),
         )
