@@ -177,8 +177,8 @@ def solve_offline_ik(
 
     q_sym = ca.MX.sym("q", n)
     T_sym = fk(q_sym)
-    tool = ca.Function("tool", [q_sym], [ca.vertcat(T_sym[:3, 3], T_sym[2, 2])]).expand()
-    outputs = tool.map(N)(Q)  # (4, N): tool position and the z component of its z axis
+    tool_fn = ca.Function("tool", [q_sym], [ca.vertcat(T_sym[:3, 3], T_sym[2, 2])]).expand()
+    outputs = tool_fn.map(N)(Q)  # (4, N): tool position and the z component of its z axis
     positions, axis_z = outputs[:3, :], outputs[3, :]
     cost = cfg.position_weight * ca.sumsqr(positions - p_ref.T)
     cost += cfg.axis_weight * ca.sum2(1.0 + axis_z)
@@ -199,6 +199,7 @@ def solve_offline_ik(
         {"print_level": 0, "max_iter": cfg.max_iterations, "tol": cfg.tolerance, "sb": "yes"},
     )
     t0 = time.perf_counter()
+    solution: ca.OptiSol | ca.OptiAdvanced
     try:
         solution = opti.solve()
         success = True

@@ -123,11 +123,11 @@ class ClipReport(NamedTuple):
     """How much of the path was moved into the reach band.
 
     Attributes:
-        count: number of clipped samples.
+        n_clipped: number of clipped samples.
         max_distance: largest move [m].
     """
 
-    count: int
+    n_clipped: int
     max_distance: float
 
 
@@ -290,10 +290,11 @@ class TrajectoryTracker:
         clipped = np.column_stack([np.clip(xy[:, 0], *ws.reach_x), np.clip(xy[:, 1], *ws.reach_y)])
         moved = np.linalg.norm(clipped - xy, axis=1)
         report = ClipReport(int(np.count_nonzero(moved > 0)), float(moved.max()))
-        if report.count:
+        if report.n_clipped:
             message = (
-                f"{report.count} of {len(xy)} path samples lie outside the reach band of {self.robot.name} "
-                f"(x in {ws.reach_x}, y in {ws.reach_y}) by up to {report.max_distance:.3f} m"
+                f"{report.n_clipped} of {len(xy)} path samples lie outside the reach band of "
+                f"{self.robot.name} (x in {ws.reach_x}, y in {ws.reach_y}) by up to "
+                f"{report.max_distance:.3f} m"
             )
             if self.config.out_of_reach == "refuse":
                 raise OutOfReachError(message + "; pass out_of_reach='clip' to clip them into the band")
@@ -501,7 +502,7 @@ class TrajectoryTracker:
             wrapped = np.angle(np.exp(1j * (achieved[-n_tracked:] - yaws)))
             yaw_errors[-n_tracked:] = np.abs(wrapped)
         return TrackedTrajectory(
-            t=np.arange(len(q)) * dt,
+            t=np.arange(len(q), dtype=float) * dt,
             q=q,
             dt=dt,
             wipe_start=wipe_start,

@@ -99,7 +99,7 @@ def test_points_off_the_table_are_clipped_with_a_warning_and_a_report() -> None:
     path[50:60, 1] = 0.6  # 35 cm beyond the reach band
     with pytest.warns(UserWarning, match="outside the reach band"):
         result = TRACKERS["right"].track(path, -0.10, duration=10.0)
-    assert result.clip.count == 10 and result.clip.max_distance == pytest.approx(0.35)
+    assert result.clip.n_clipped == 10 and result.clip.max_distance == pytest.approx(0.35)
     assert np.all(result.target_positions[:, 1] <= robot.workspace.reach_y[1] + 1e-12)
 
 
