@@ -3,6 +3,8 @@
 Commands:
     demo: load both robots and place each tool on its table (the main job until
         the end-to-end pipeline lands).
+    calibrate: compute the virtual camera's G correction (paper 1 eq. 4) from
+        ArUco markers on the table, from a camera image or the simulated world.
 """
 
 from __future__ import annotations
@@ -10,13 +12,14 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from pathlib import Path
 
 import numpy as np
 
 from tableclean.control import ToolPlacer
-from tableclean.errors import TableCleanError
-from tableclean.robots import ARMS, RobotModel, load_robot
+from tableclean.errors import CalibrationFileError, ImageFormatError, JointValueError, TableCleanError
+from tableclean.robots import ARMS, ICubArmModel, RobotModel, load_robot
 
 
 def _place_on_table(robot: RobotModel, height: float | None) -> dict[str, object]:
@@ -57,6 +60,158 @@ def _demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def _at_least(minimum: int) -> Callable[[str], int]:
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer >= {minimum}; got {text!r}") from None
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"expected an integer >= {minimum}; got {value}")
+        return value
+
+    return parse
+
+
+def _parse_q_deg(text: str, robot: RobotModel) -> np.ndarray:
+    try:
+        values = [float(v) for v in text.replace(",", " ").split()]
+    except ValueError:
+        raise JointValueError(f"--q must be {robot.nq} numbers in degrees; got {text!r}") from None
+    return robot.check_q(np.deg2rad(values), within_limits=False, name="--q")
+
+
+def _parse_head(text: str) -> dict[str, float]:
+    locked: dict[str, float] = {}
+    for item in text.replace(" ", "").split(","):
+        name, _, value = item.partition("=")
+        try:
+            locked[name] = float(np.deg2rad(float(value)))
+        except ValueError:
+            raise JointValueError(
+                f"--head must be joint=degrees pairs like neck_pitch=-35,eyes_tilt=-25; got {text!r}"
+            ) from None
+    return locked
+
+
+def _read_image(path: str) -> np.ndarray:
+    import cv2
+
+    bgr = cv2.imread(path, cv2.IMREAD_COLOR)
+    if bgr is None:
+        raise ImageFormatError(f"cannot read the image {path}: missing, or not an image OpenCV can decode")
+    return np.asarray(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB))
+
+
+def _read_marker_positions(path: str) -> dict[int, np.ndarray]:
+    try:
+        data = json.loads(Path(path).read_text(encoding="utf-8"))
+        ids, positions = data["ids"], np.array(data["positions_m"], dtype=float)
+        if positions.shape != (len(ids), 3) or not np.isfinite(positions).all():
+            raise ValueError(f"positions_m must be {len(ids)} finite [x, y, z]")
+        return {int(i): p for i, p in zip(ids, positions, strict=True)}
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise CalibrationFileError(
+            f"cannot read the marker positions {path} ({exc}); expected JSON "
+            '{"ids": [0, 1, ...], "positions_m": [[x, y, z], ...]} in frame O [m]'
+        ) from exc
+
+
+def _calibrate(args: argparse.Namespace) -> int:
+    from tableclean.sim import CalibrationWorld, KinematicErrors
+    from tableclean.vision import (
+        LEFT_SECTION,
+        RIGHT_SECTION,
+        MarkerView,
+        PinholeCamera,
+        TableMarkers,
+        VirtualCamera,
+        calibrate_table,
+        calibration_figure,
+        marker_errors,
+        save_png,
+    )
+
+    robot = ICubArmModel(args.arm, _parse_head(args.head) if args.head else None)
+    section = RIGHT_SECTION if args.eye == "right" else LEFT_SECTION
+    camera = PinholeCamera.load_ini(args.camera, section) if args.camera else PinholeCamera()
+    virtual = VirtualCamera(robot, camera, args.table_height, eye=args.eye)
+    check_views: list[MarkerView] = []
+    if args.image:
+        if args.q and len(args.q) != len(args.image):
+            raise JointValueError(
+                f"give one --q per --image; got {len(args.q)} --q for {len(args.image)} images"
+            )
+        qs = [_parse_q_deg(t, robot) for t in args.q] if args.q else [robot.neutral()] * len(args.image)
+        views = [MarkerView(q, _read_image(p)) for q, p in zip(qs, args.image, strict=True)]
+        if args.markers:
+            positions = _read_marker_positions(args.markers)
+        else:  # the default layout, assumed placed exactly
+            layout = TableMarkers.grid(robot.workspace)
+            positions = {
+                i: np.append(c, args.table_height) for i, c in zip(layout.ids, layout.centres, strict=True)
+            }
+        source = f"{len(views)} image(s)"
+    else:
+        errors = KinematicErrors.none() if args.no_errors else KinematicErrors.default_for(args.arm)
+        world = CalibrationWorld(
+            robot, args.table_height, errors=errors, camera=camera, eye=args.eye, seed=args.seed
+        )
+        measured = world.measure_markers()
+        positions = dict(zip(measured.ids, measured.positions, strict=True))
+        qs = [robot.neutral(), *world.postures(args.views - 1, seed=args.seed, spread=0.5)]
+        views = [MarkerView(q, world.capture(q)) for q in qs]
+        check_views = [
+            MarkerView(q, world.capture(q)) for q in world.postures(args.check, seed=args.seed + 1)
+        ]
+        source = "the simulated world, " + ("error-free" if args.no_errors else "with kinematic errors")
+
+    calibration = calibrate_table(virtual, views, positions)
+    figure = calibration_figure(calibration, virtual, views[0].image)
+    checked = None
+    if check_views:
+        before, after = marker_errors(calibration.virtual_camera(robot), check_views, positions)
+        checked = (float(np.mean(before)), float(np.mean(after))) if len(before) else None
+    out = Path(args.out or f"out/calibration_{args.arm}.json")
+    png = Path(args.png or out.with_suffix(".png"))
+    calibration.save(out)
+    save_png(png, figure)
+
+    inl = calibration.inliers
+    report = {
+        "robot": robot.name,
+        "eye": args.eye,
+        "table_height_m": args.table_height,
+        "source": source,
+        "views": len(views),
+        "markers": list(calibration.marker_ids),
+        "outliers": calibration.outlier_ids,
+        "error_before_px": round(calibration.mean_error_before, 3),
+        "error_after_px": round(calibration.mean_error_after, 3),
+        "max_error_after_px": round(float(np.max(calibration.error_after[inl])), 3),
+        "other_postures_error_px": None if checked is None else [round(v, 3) for v in checked],
+        "calibration": str(out),
+        "figure": str(png),
+    }
+    if args.json:
+        print(json.dumps(report, indent=2))
+        return 0
+    print(
+        f"{robot.name}, {args.eye} camera, table at h_t = {args.table_height:+.3f} m: "
+        f"{len(calibration.marker_ids)} ArUco markers in {len(views)} view(s) from {source}"
+    )
+    print(
+        f"marker error: {calibration.mean_error_before:.1f} px -> {calibration.mean_error_after:.1f} px "
+        f"(mean over {int(inl.sum())} observations; max after "
+        f"{report['max_error_after_px']:.2f} px; outliers: {calibration.outlier_ids or 'none'})"
+    )
+    if checked is not None:
+        print(f"{len(check_views)} other postures, same G: {checked[0]:.1f} px -> {checked[1]:.1f} px")
+    print(f"wrote {out}")
+    print(f"wrote {png}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``tableclean``."""
     parser = argparse.ArgumentParser(prog="tableclean", description=__doc__.splitlines()[0])
@@ -66,6 +221,42 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--height", type=float, default=-0.10, help="iCub table height h_t [m] (default -0.10)")
     demo.add_argument("--json", action="store_true", help="print machine-readable JSON")
     demo.set_defaults(run=_demo)
+
+    cal = commands.add_parser(
+        "calibrate",
+        help="compute G (paper 1 eq. 4) from ArUco markers on the table",
+        description="Detect the table markers, fit G onto the hand-measured marker positions, print the "
+        "marker error before and after, write the calibration JSON and a before/after PNG. Without --image "
+        "the marked table is rendered from the simulated world, whose robot has kinematic errors.",
+    )
+    cal.add_argument("--arm", choices=ARMS, default="right", help="iCub arm (default right)")
+    cal.add_argument("--table-height", type=float, default=-0.10, help="table height h_t [m] (default -0.10)")
+    cal.add_argument("--eye", choices=ARMS, default="right", help="camera (default right, as in paper 1)")
+    cal.add_argument(
+        "--image", action="append", help="camera image of the marked table (repeat for more views)"
+    )
+    cal.add_argument("--q", action="append", help="joint values of the arm model [deg], one per --image")
+    cal.add_argument(
+        "--head",
+        help="locked head joints [deg] as the robot holds them, "
+        "e.g. neck_pitch=-35,eyes_tilt=-25 (the default)",
+    )
+    cal.add_argument("--markers", help="JSON of measured marker positions {ids, positions_m} (with --image)")
+    cal.add_argument(
+        "--camera", help="icubEyes.ini with the camera calibration (default: typical iCub values)"
+    )
+    cal.add_argument(
+        "--views", type=_at_least(1), default=1, help="simulated views to calibrate from (default 1)"
+    )
+    cal.add_argument(
+        "--check", type=_at_least(0), default=5, help="simulated other postures to check G on (default 5)"
+    )
+    cal.add_argument("--no-errors", action="store_true", help="simulate a robot without kinematic errors")
+    cal.add_argument("--seed", type=int, default=0, help="seed of the simulated world (default 0)")
+    cal.add_argument("--out", help="calibration file (default out/calibration_<arm>.json)")
+    cal.add_argument("--png", help="before/after figure (default: the calibration file with .png)")
+    cal.add_argument("--json", action="store_true", help="print machine-readable JSON")
+    cal.set_defaults(run=_calibrate)
     return parser
 
 

@@ -126,3 +126,33 @@ class InfeasibleQPError(TrackingError):
     def __init__(self, message: str, tick: int, status: str, q_safe: object = None) -> None:
         super().__init__(message, tick, q_safe)
         self.status = status
+
+
+class SceneError(TableCleanError, ValueError):
+    """A scene description (``sim/scene.py``) with an unknown, missing, mistyped or out-of-range field.
+
+    Attributes:
+        field: path of the bad value, for example ``dirt[2].points[5]``; empty for the whole file.
+        problem: what was expected and what was got.
+    """
+
+    def __init__(self, field: str, problem: str) -> None:
+        super().__init__(f"{field}: {problem}" if field else problem)
+        self.field = field
+        self.problem = problem
+
+
+class SceneVersionError(SceneError):
+    """A scene file of another ``schema_version`` than this tableclean reads."""
+
+
+class DatasetError(TableCleanError):
+    """A demonstration data set that is missing, truncated, corrupt, locked, or not of the kind expected."""
+
+
+class DatasetVersionError(DatasetError):
+    """A data set file written with another ``schema_version`` than this tableclean reads."""
+
+
+class DatasetChecksumError(DatasetError):
+    """A demonstration (or a whole set) whose stored bytes do not match its SHA-256 checksum."""

@@ -1,0 +1,34 @@
+"""Atomic writes: the old file or the new one, never half, and no temporary file left."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from tableclean.vision.atomic_files import write_bytes_atomic, write_text_atomic
+
+
+def test_write_replaces_the_file_and_leaves_no_temporary(tmp_path: Path) -> None:
+    path = tmp_path / "sub" / "a.json"
+    write_text_atomic(path, "old")
+    write_text_atomic(path, "new")
+    assert path.read_text() == "new"
+    assert [p.name for p in path.parent.iterdir()] == ["a.json"]
+
+
+def test_a_failed_write_keeps_the_old_file(tmp_path: Path) -> None:
+    path = tmp_path / "a.bin"
+    write_bytes_atomic(path, b"old")
+    with pytest.raises(TypeError):
+        write_bytes_atomic(path, "not bytes")  # type: ignore[arg-type]
+    assert path.read_bytes() == b"old"
+    assert [p.name for p in tmp_path.iterdir()] == ["a.bin"]
+
+
+def test_written_files_get_the_usual_permissions(tmp_path: Path) -> None:
+    path = tmp_path / "a.txt"
+    write_text_atomic(path, "x")
+    plain = tmp_path / "b.txt"
+    plain.write_text("x")
+    assert path.stat().st_mode == plain.stat().st_mode
