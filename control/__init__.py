@@ -1,6 +1,19 @@
 """Control: placo task-space IK at table height, force-bounded, with safety checks."""
 
 from tableclean.control.command_safety import SafetyReport, check_joint_trajectory
+from tableclean.control.contact_simulation import (
+    ClosedLoopReport,
+    ContactSimulation,
+    SimulationState,
+    TableContact,
+    ToolTrajectory,
+    circle_wipe,
+    resample_tool_path,
+    run_closed_loop,
+    simulate_wipe,
+    zigzag_wipe,
+)
+from tableclean.control.offline_ik import OfflineIkConfig, OfflineIkResult, solve_offline_ik
 from tableclean.control.tool_placement import (
     TOOL_DOWN,
     PlacementConfig,
@@ -8,6 +21,13 @@ from tableclean.control.tool_placement import (
     ToolPlacer,
     place_tool,
     tilt_target,
+    yaw_rotation,
+)
+from tableclean.control.torque_qp_controller import (
+    ToolTarget,
+    TorqueCommand,
+    TorqueQPConfig,
+    TorqueQPController,
 )
 from tableclean.control.trajectory_tracker import (
     ClipReport,
@@ -15,22 +35,38 @@ from tableclean.control.trajectory_tracker import (
     TrackedTrajectory,
     TrackerConfig,
     TrajectoryTracker,
-    yaw_rotation,
 )
 
 __all__ = [
     "TOOL_DOWN",
     "ClipReport",
+    "ClosedLoopReport",
+    "ContactSimulation",
+    "OfflineIkConfig",
+    "OfflineIkResult",
     "PlacementConfig",
     "PlacementResult",
     "SafetyReport",
+    "SimulationState",
     "SpongeContact",
+    "TableContact",
     "ToolPlacer",
+    "ToolTarget",
+    "ToolTrajectory",
+    "TorqueCommand",
+    "TorqueQPConfig",
+    "TorqueQPController",
     "TrackedTrajectory",
     "TrackerConfig",
     "TrajectoryTracker",
     "check_joint_trajectory",
+    "circle_wipe",
     "place_tool",
+    "resample_tool_path",
+    "run_closed_loop",
+    "simulate_wipe",
+    "solve_offline_ik",
     "tilt_target",
     "yaw_rotation",
+    "zigzag_wipe",
 ]

@@ -103,6 +103,12 @@ def tilt_target(R_root_tool: FloatArray, axis: FloatArray) -> FloatArray:
     return axis_angle_matrix(v / s, math.atan2(s, c)) @ R_root_tool
 
 
+def yaw_rotation(yaw: float) -> FloatArray:
+    """Tool rotation (3, 3) pointing down with its x axis at ``yaw`` [rad] from the root x axis."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    return np.array([[c, s, 0.0], [s, -c, 0.0], [0.0, 0.0, -1.0]])
+
+
 class ToolPlacer:
     """Reusable converged IK for one robot: the placo model and solver are built once.
 
@@ -134,6 +140,7 @@ class ToolPlacer:
         position: ArrayLike,
         *,
         tool_axis: ArrayLike = TOOL_DOWN,
+        yaw: float | None = None,
         q_start: ArrayLike | None = None,
         require_convergence: bool = False,
     ) -> PlacementResult:
@@ -142,6 +149,8 @@ class ToolPlacer:
         Args:
             position: (3,) target of the tool frame origin in the root frame [m].
             tool_axis: (3,) world direction for the tool's z axis; default palm-down.
+            yaw: if given, the full orientation :func:`yaw_rotation` (tool down, x axis
+                at ``yaw`` [rad]) instead of ``tool_axis`` with the yaw free.
             q_start: (n,) start configuration [rad]; default the neutral one. It is
                 clipped into the limits (the iCub's all-zero posture is not inside).
             require_convergence: raise :class:`PlacementError` instead of returning
@@ -158,6 +167,12 @@ class ToolPlacer:
         if axis.shape != (3,) or not np.isfinite(axis).all() or np.linalg.norm(axis) < 1e-9:
             raise TableCleanError(f"tool_axis must be a non-zero finite 3-vector; got {axis!r}")
         axis = axis / np.linalg.norm(axis)
+        R_fixed = None
+        if yaw is not None:
+            if not math.isfinite(yaw):
+                raise TableCleanError(f"yaw must be a finite angle [rad]; got {yaw}")
+            R_fixed = yaw_rotation(yaw)
+            axis = R_fixed[:, 2]
         q0 = robot.neutral() if q_start is None else robot.clip_to_limits(q_start)
         robot.set_placo_q(self._placo, q0)
         self._position.target_world = target
@@ -174,7 +189,7 @@ class ToolPlacer:
         while iterations < cfg.max_iterations:
             iterations += 1
             T = self._placo.get_T_world_frame(robot.tool_frame)
-            self._orientation.R_world_frame = tilt_target(T[:3, :3], axis)
+            self._orientation.R_world_frame = tilt_target(T[:3, :3], axis) if R_fixed is None else R_fixed
             self._solver.solve(True)
             self._placo.update_kinematics()
             pe, oe, T = errors()

@@ -42,7 +42,13 @@ from numpy.typing import ArrayLike, NDArray
 
 from tableclean.control.command_safety import SafetyReport, check_joint_trajectory
 from tableclean.control.placo_constraints import add_joint_inequalities, placo_joint_columns, to_placo_rows
-from tableclean.control.tool_placement import TOOL_DOWN, PlacementConfig, ToolPlacer, tilt_target
+from tableclean.control.tool_placement import (
+    TOOL_DOWN,
+    PlacementConfig,
+    ToolPlacer,
+    tilt_target,
+    yaw_rotation,
+)
 from tableclean.errors import OutOfReachError, TrackingError, TrajectoryInputError
 from tableclean.robots.robot_model import RobotModel
 
@@ -171,12 +177,6 @@ class TrackedTrajectory(NamedTuple):
         return slice(self.wipe_start, len(self.t))
 
 
-def yaw_rotation(yaw: float) -> FloatArray:
-    """Tool rotation (3, 3) pointing down with its x axis at ``yaw`` [rad] from the root x axis."""
-    c, s = math.cos(yaw), math.sin(yaw)
-    return np.array([[c, s, 0.0], [s, -c, 0.0], [0.0, 0.0, -1.0]])
-
-
 def minimum_jerk(q_from: FloatArray, q_to: FloatArray, robot: RobotModel, dt: float) -> FloatArray:
     """Joint-space minimum-jerk motion at rest at both ends, inside the rate limits.
 
@@ -254,7 +254,8 @@ class TrajectoryTracker:
         self._position = solver.add_position_task(robot.tool_frame, np.zeros(3))
         self._position.configure("tool_position", "soft", 1.0)
         self._orientation = solver.add_orientation_task(robot.tool_frame, np.eye(3))
-        self._orientation.configure("tool_orientation", "soft", 1.0)
+        # 0.1: when both cannot be met, 1 mm of position weighs like 3 mrad of tilt
+        self._orientation.configure("tool_orientation", "soft", 0.1)
         self._posture = solver.add_joints_task()
         self._posture.configure("posture", "soft", cfg.posture_weight)
         solver.add_regularization_task(cfg.regularization)
@@ -362,8 +363,8 @@ class TrajectoryTracker:
         z_contact = self.contact.target_height(h)
         first = np.array([xy[0, 0], xy[0, 1], z_contact])
         above = first + np.array([0.0, 0.0, cfg.approach_height])
-        axis0 = yaw_rotation(yaw[0])[:, 2] if yaw is not None else TOOL_DOWN
-        q_above = self._placer.place(above, tool_axis=axis0, q_start=q0).q
+        yaw0 = None if yaw is None else float(yaw[0])
+        q_above = self._placer.place(above, yaw=yaw0, q_start=q0).q
         approach = minimum_jerk(q0, np.clip(q_above, self._lo, self._hi), robot, step)
 
         n_descent = max(2, math.ceil(cfg.approach_height / (cfg.descent_speed * step)))
