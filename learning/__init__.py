@@ -1,5 +1,50 @@
-"""Learning: GMM/GMR, the paper-1 loss, DMPs and the torch planners. Pure maths and
-torch; it imports nothing robot-specific. Filled by the learning issues; nothing is
-exported yet."""
+"""Learning: GMM/GMR, the paper-1 loss, DMPs and TP-DMPs. Pure maths and torch; it imports
+nothing robot-specific.
 
-__all__: list[str] = []
+- :class:`GmmParameterisation`: network outputs (B, 45) <-> 5 means and Cholesky factors (paper 1, II-B).
+- :class:`GaussianMixture`: EM with k-means++ seeding and covariance regularisation.
+- :func:`gaussian_mixture_regression` (torch, batched, differentiable) and
+  :func:`gaussian_mixture_regression_numpy` (paper 1, II-C).
+- :func:`trajectory_loss`: paper 1, eq. 7.
+- :class:`Dmp`, :func:`rollout`, :func:`rollout_torch`: paper 2, eqs. 1-2.
+- :class:`TpDmp`: paper 2, II-B, the teacher of the D-DMP.
+"""
+
+from tableclean.learning.dmp import (
+    Dmp,
+    DmpConfig,
+    DmpRollout,
+    basis_forcing,
+    clock,
+    forcing_targets,
+    rollout,
+    rollout_torch,
+)
+from tableclean.learning.gaussian_mixture import GaussianMixture, kmeans_plusplus
+from tableclean.learning.gmm_parameterisation import GmmFactors, GmmParameterisation
+from tableclean.learning.gmr import GmrResult, gaussian_mixture_regression, gaussian_mixture_regression_numpy
+from tableclean.learning.tp_dmp import TpDmp, TpDmpConfig
+from tableclean.learning.trajectory_loss import GAMMA_PAPER, TrajectoryLoss, trajectory_loss
+
+__all__ = [
+    "GAMMA_PAPER",
+    "Dmp",
+    "DmpConfig",
+    "DmpRollout",
+    "GaussianMixture",
+    "GmmFactors",
+    "GmmParameterisation",
+    "GmrResult",
+    "TpDmp",
+    "TpDmpConfig",
+    "TrajectoryLoss",
+    "basis_forcing",
+    "clock",
+    "forcing_targets",
+    "gaussian_mixture_regression",
+    "gaussian_mixture_regression_numpy",
+    "kmeans_plusplus",
+    "rollout",
+    "rollout_torch",
+    "trajectory_loss",
+]
