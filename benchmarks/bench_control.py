@@ -29,7 +29,7 @@ import pinocchio as pin
 from pink.limits import ConfigurationLimit, VelocityLimit
 from pink.tasks import FrameTask, PostureTask
 
-from tableclean.control import TOOL_DOWN, TrajectoryTracker, tilt_target
+from tableclean.control import TOOL_DOWN, TrajectoryTracker, circle_wipe, simulate_wipe, tilt_target
 from tableclean.control.offline_ik import solve_offline_ik
 from tableclean.robots import ICubArmModel
 
@@ -62,15 +62,11 @@ def pink_ticks(robot: ICubArmModel, q_start: np.ndarray, targets: np.ndarray, dt
     return ticks
 
 
-def force_qp_tick_us() -> float | None:
-    """Median tick of the torque QP in closed loop, or None if that module is absent."""
-    try:
-        from tableclean.control import torque_qp_controller  # noqa: F401
-    except ImportError:
-        return None
-    from tableclean.control.contact_simulation import benchmark_torque_qp_tick  # type: ignore[attr-defined]
-
-    return float(benchmark_torque_qp_tick()) * 1e6
+def force_qp_tick_us(robot: ICubArmModel) -> float:
+    """Median wall time [us] of one force-QP tick (matrices included) in a 2 s closed-loop wipe."""
+    wipe = circle_wipe(center=(-0.38, 0.15), radius=0.04, height=HEIGHT, duration=2.0, turns=1.0)
+    report = simulate_wipe(robot, wipe)
+    return float(np.median(report.qp_time[report.first_contact_tick or 0 :])) * 1e6
 
 
 def main() -> None:
@@ -91,14 +87,14 @@ def main() -> None:
     offline = solve_offline_ik(
         robot, result.target_positions[wipe], result.q[wipe][0], result.dt, table_height=HEIGHT
     )
-    force_tick = force_qp_tick_us()
+    force_tick = force_qp_tick_us(robot)
     print(
         json.dumps(
             {
                 "ik_tick_us": round(ik_tick * 1e6, 1),
                 "pink_tick_us": round(pink_tick * 1e6, 1),
                 "ik_speedup_vs_pink": round(pink_tick / ik_tick, 2),
-                "force_qp_tick_us": None if force_tick is None else round(force_tick, 1),
+                "force_qp_tick_us": round(force_tick, 1),
                 "track_200_ms": round(float(np.median(runs)) * 1e3, 2),
                 "ipopt_200_ms": round(offline.solve_seconds * 1e3, 1),
                 "ipopt_status": offline.status,
