@@ -8,8 +8,29 @@ nothing robot-specific.
 - :func:`trajectory_loss`: paper 1, eq. 7.
 - :class:`Dmp`, :func:`rollout`, :func:`rollout_torch`: paper 2, eqs. 1-2.
 - :class:`TpDmp`: paper 2, II-B, the teacher of the D-DMP.
+- :class:`DatasetWriter`, :class:`DemoDataset`: demonstration sets on disk (HDF5,
+  checksummed, resumable), with torch views :class:`WipeTorchDataset` and
+  :class:`SweepTorchDataset`.
+- :class:`WipeAugmenter`, :class:`SweepAugmenter`: the papers' augmentations, on the fly.
 """
 
+from tableclean.learning.augmentation import (
+    PAPER_FACTOR,
+    SweepAugmentationConfig,
+    SweepAugmenter,
+    WipeAugmentationConfig,
+    WipeAugmenter,
+    materialise,
+)
+from tableclean.learning.demo_dataset import (
+    DatasetWriter,
+    DemoDataset,
+    SplitConfig,
+    SweepDemo,
+    SweepTorchDataset,
+    WipeDemo,
+    WipeTorchDataset,
+)
 from tableclean.learning.dmp import (
     Dmp,
     DmpConfig,
@@ -28,6 +49,9 @@ from tableclean.learning.trajectory_loss import GAMMA_PAPER, TrajectoryLoss, tra
 
 __all__ = [
     "GAMMA_PAPER",
+    "PAPER_FACTOR",
+    "DatasetWriter",
+    "DemoDataset",
     "Dmp",
     "DmpConfig",
     "DmpRollout",
@@ -35,15 +59,25 @@ __all__ = [
     "GmmFactors",
     "GmmParameterisation",
     "GmrResult",
+    "SplitConfig",
+    "SweepAugmentationConfig",
+    "SweepAugmenter",
+    "SweepDemo",
+    "SweepTorchDataset",
     "TpDmp",
     "TpDmpConfig",
     "TrajectoryLoss",
+    "WipeAugmentationConfig",
+    "WipeAugmenter",
+    "WipeDemo",
+    "WipeTorchDataset",
     "basis_forcing",
     "clock",
     "forcing_targets",
     "gaussian_mixture_regression",
     "gaussian_mixture_regression_numpy",
     "kmeans_plusplus",
+    "materialise",
     "rollout",
     "rollout_torch",
     "trajectory_loss",
