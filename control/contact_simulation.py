@@ -432,6 +432,23 @@ class ClosedLoopReport(NamedTuple):
             return np.zeros(0)
         return self.normal_force[self.first_contact_tick :]
 
+    def summary(self, band: tuple[float, float] = (2.0, 10.0)) -> str:
+        """Force, tracking and limit statistics as a few lines of text, for examples and logs."""
+        f = self.in_contact_force()
+        force = f"{f.min():.2f}-{f.max():.2f} N" if len(f) else "no contact"
+        return "\n".join(
+            [
+                f"{len(self.normal_force)} ticks: normal force {force} after first contact, "
+                f"{100 * self.fraction_in_band(*band):.2f} % of ticks in [{band[0]:g}, {band[1]:g}] N",
+                f"tracking error median {np.median(self.tracking_error) * 1e3:.3f} mm, "
+                f"max {self.tracking_error.max() * 1e3:.3f} mm; "
+                f"QP median {np.median(self.qp_time) * 1e6:.0f} us",
+                f"violations: joint limits {self.joint_limit_violations}, velocity "
+                f"{self.velocity_limit_violations}, shoulder {self.shoulder_violations}, "
+                f"torque {self.torque_limit_violations}",
+            ]
+        )
+
     def fraction_in_band(self, low: float, high: float) -> float:
         """Fraction of the ticks after first contact with low <= f_n <= high; 0 without contact."""
         f = self.in_contact_force()

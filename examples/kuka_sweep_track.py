@@ -54,21 +54,8 @@ def main() -> None:
 
     reference = resample_tool_path(tracked.target_positions[w] * [1.0, 1.0, 0.0], tracked.dt)
     report = simulate_wipe(robot, reference)
-    f = report.in_contact_force()
-    print(f"torque QP in the contact simulation, {len(report.normal_force)} ticks at 1 kHz:")
-    print(
-        f"  normal force {f.min():.2f}-{f.max():.2f} N after first contact, "
-        f"{100 * report.fraction_in_band(2.0, 10.0):.2f} % of ticks in [2, 10] N"
-    )
-    print(
-        f"  tracking error median {np.median(report.tracking_error) * 1e3:.3f} mm, "
-        f"max {report.tracking_error.max() * 1e3:.3f} mm; QP median {np.median(report.qp_time) * 1e6:.0f} us"
-    )
-    print(
-        f"  violations: joint limits {report.joint_limit_violations}, "
-        f"velocity {report.velocity_limit_violations}, "
-        f"torque {report.torque_limit_violations}"
-    )
+    print("torque QP in the contact simulation at 1 kHz:")
+    print("  " + report.summary().replace("\n", "\n  "))
 
 
 if __name__ == "__main__":
