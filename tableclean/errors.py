@@ -134,12 +134,15 @@ class SceneError(TableCleanError, ValueError):
     Attributes:
         field: path of the bad value, for example ``dirt[2].points[5]``; empty for the whole file.
         problem: what was expected and what was got.
+        source: the file it came from, or empty.
     """
 
-    def __init__(self, field: str, problem: str) -> None:
-        super().__init__(f"{field}: {problem}" if field else problem)
+    def __init__(self, field: str, problem: str, source: str = "") -> None:
+        parts = [p for p in (source, field, problem) if p]
+        super().__init__(": ".join(parts))
         self.field = field
         self.problem = problem
+        self.source = source
 
 
 class SceneVersionError(SceneError):
