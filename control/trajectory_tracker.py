@@ -408,6 +408,8 @@ class TrajectoryTracker:
         z_lo, z_hi = self.contact.height_band(table_height)
         rows = robot.joint_inequalities
         row_capacity = np.abs(rows.A) @ a_step
+        v_step2, a_step2 = np.concatenate([v_step, v_step]), np.concatenate([a_step, a_step])
+        bounds = np.concatenate([self._hi, -self._lo])  # [I; -I] q <= bounds
         cos_tolerance = math.cos(cfg.orientation_tolerance)
         tolerance_sq = cfg.position_tolerance**2
         out = np.empty((len(targets), robot.nq))
@@ -416,10 +418,12 @@ class TrajectoryTracker:
             tick_start = time.perf_counter()
             # the whole step of this sample: velocity and acceleration at the commanded
             # rate, and slow enough to stop before a joint limit (braking_step)
+            # rows [I; -I]: up and down at once, (2 n,) vectors
             drift = q_prev - q_prev2
-            upper = np.minimum(np.minimum(v_step, drift + a_step), braking_step(self._hi - q_prev, a_step))
-            lower = np.minimum(np.minimum(v_step, a_step - drift), braking_step(q_prev - self._lo, a_step))
-            self._box.b = np.concatenate([q_prev + upper, lower - q_prev])
+            signed_q = np.concatenate([q_prev, -q_prev])
+            to_limit = bounds - signed_q
+            step_cap = np.minimum(v_step2, np.concatenate([drift, -drift]) + a_step2)
+            self._box.b = signed_q + np.minimum(step_cap, braking_step(to_limit, a_step2))
             if self._inequalities is not None:
                 # the same braking rule on each row r = a . q of A q <= b, whose rate can
                 # change by at most sum |a_i| A_i per sample
