@@ -41,7 +41,8 @@ typecheck: $(STAMP)
 	$(VENV)/bin/mypy
 
 pytest: $(STAMP)
-	$(VENV)/bin/pytest
+	# one BLAS thread per process: the tests (and workers) already use both cores
+	OPENBLAS_NUM_THREADS=1 $(VENV)/bin/pytest
 
 clean:
 	rm -rf build $(VENV) *.egg-info .mypy_cache .pytest_cache .ruff_cache
