@@ -159,3 +159,19 @@ class DatasetVersionError(DatasetError):
 
 class DatasetChecksumError(DatasetError):
     """A demonstration (or a whole set) whose stored bytes do not match its SHA-256 checksum."""
+
+
+class CheckpointError(TableCleanError):
+    """A training checkpoint that is missing, truncated, corrupt, or not a tableclean planner."""
+
+
+class CheckpointMismatchError(CheckpointError):
+    """A checkpoint from another training config, or trained on a data set of another schema or checksum."""
+
+
+class GenerationError(TableCleanError):
+    """A data-set generation run that cannot go on.
+
+    A count out of range, a file that holds more demos than asked for, or a demonstration
+    whose teacher or tracker failed (the message names its index and seed).
+    """

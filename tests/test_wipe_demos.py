@@ -1,0 +1,168 @@
+"""iCub demonstrations through the tracker, and the resumable, worker-count-independent data-set driver."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import h5py
+import numpy as np
+import pytest
+
+from tableclean.errors import DatasetError, GenerationError
+from tableclean.learning.demo_dataset import DatasetWriter, DemoDataset, WipeDemo
+from tableclean.robots.icub import ICUB_TABLE_X, ICUB_TABLE_Y
+from tableclean.sim import SpongePath, TableWorld, world_metrics
+from tableclean.sim.scene_rendering import table_mask_virtual
+from tableclean.sim.wipe_demos import (
+    DemoRecord,
+    WipeDemoMaker,
+    WipeDemoSettings,
+    dataset_calibration,
+    demo_seed,
+    demo_task,
+    generate_wipe_dataset,
+    resample_in_time,
+)
+from tableclean.vision.virtual_camera import VIRTUAL_FRAME
+
+SEED = 11
+#: Half the sponge's swath (3 cm) in virtual pixels, plus one pixel of rendering blur.
+SWATH_PX = 0.03 * VIRTUAL_FRAME.pixels_per_metre + 1.0
+
+
+@pytest.fixture(scope="module")
+def maker() -> WipeDemoMaker:
+    settings = WipeDemoSettings()
+    return WipeDemoMaker(settings, dataset_calibration(settings).G)
+
+
+@pytest.fixture(scope="module")
+def records(maker: WipeDemoMaker) -> list[DemoRecord]:
+    return [maker.record(i, SEED) for i in range(6)]
+
+
+def _dirt_pixels(record: DemoRecord, maker: WipeDemoMaker) -> np.ndarray:
+    """(K, 2) virtual pixels (column, row) on the seen table whose colour is far from the table's."""
+    image = record.demo.virtual_image.astype(float)
+    seen = maker.virtual.remap_maps(record.q_start).valid.astype(np.uint8)
+    table = table_mask_virtual(record.scene.table, inset_px=2) & cv2.erode(seen, np.ones((5, 5))).astype(bool)
+    median = np.median(image[table], axis=0)
+    rows, cols = np.nonzero(table & (np.linalg.norm(image - median, axis=-1) > 60))
+    return np.column_stack([cols, rows]).astype(float)
+
+
+def _share_under(pixels: np.ndarray, trajectory: np.ndarray) -> float:
+    path = VIRTUAL_FRAME.table_to_pixels(trajectory)
+    nearest = np.min(np.linalg.norm(pixels[:, None, :] - path[None, :, :], axis=2), axis=1)
+    return float(np.mean(nearest < SWATH_PX))
+
+
+def test_teacher_demonstrations_executed_through_the_tracker_clean_well() -> None:
+    settings = WipeDemoSettings(task="wipe-marker")
+    marker_maker = WipeDemoMaker(settings, dataset_calibration(settings).G)
+    m1 = []
+    for i in range(20):
+        record = marker_maker.record(i, SEED)
+        path = SpongePath.from_tracked(record.tracked)  # the true sponge path and its spring force
+        assert (path.normal_forces > 0).all()
+        world = TableWorld.from_scene(record.scene)
+        world.wipe(path)
+        metrics = world_metrics(world).marker
+        assert metrics is not None
+        m1.append(metrics.m1)
+    assert np.mean(m1) < 30.0, f"m1 after one demonstrated pass: {np.round(m1, 1)} %"
+
+
+def test_demo_fields_are_valid(records: list[DemoRecord], maker: WipeDemoMaker) -> None:
+    robot = maker.robot
+    for i, record in enumerate(records):
+        demo = record.demo
+        assert demo.task == demo_task(maker.settings, i) == ("wipe-marker", "wipe-lentils")[i % 2]
+        assert demo.seed == demo_seed(SEED, i)
+        assert demo.virtual_image.shape == demo.raw_image.shape == (240, 320, 3)
+        assert demo.virtual_image.dtype == demo.raw_image.dtype == np.uint8
+        assert demo.trajectory.shape == (200, 2) and demo.trajectory.dtype == np.float64
+        assert demo.joints.shape[1] == robot.nq and demo.joint_names == robot.joint_names
+        x, y = demo.trajectory[:, 0], demo.trajectory[:, 1]
+        assert (x > ICUB_TABLE_X[0]).all() and (x < ICUB_TABLE_X[1]).all()
+        assert (y > ICUB_TABLE_Y[0]).all() and (y < ICUB_TABLE_Y[1]).all()
+        # the encoders start at the posture of the image and end where the model says the hand is
+        np.testing.assert_allclose(demo.joints[0], record.q_start, atol=1e-12)
+        end = robot.tool_pose(demo.joints[-1])[:2, 3]
+        np.testing.assert_allclose(demo.trajectory[-1], end, atol=1e-9)
+        # the model's forward kinematics differ from the true sponge path by the kinematic errors
+        true_path = resample_in_time(record.tracked.tool_positions[record.tracked.wipe][:, :2])
+        offset = np.linalg.norm(true_path - demo.trajectory, axis=1)
+        assert 1e-3 < offset.mean() < 0.03
+
+
+def test_the_stain_lies_under_the_trajectory_in_the_virtual_image(
+    records: list[DemoRecord], maker: WipeDemoMaker
+) -> None:
+    for record in records:
+        pixels = _dirt_pixels(record, maker)
+        assert len(pixels) > 20, "no dirt visible in the virtual image"
+        under = _share_under(pixels, record.demo.trajectory)
+        away = _share_under(pixels, record.demo.trajectory + np.array([0.0, 0.20]))
+        floor = 0.95 if record.demo.task == "wipe-marker" else 0.85
+        assert under > floor, f"{record.demo.task}: {100 * under:.0f} % of the dirt under the path"
+        assert away < 0.5
+
+
+def _demo_checksums(path: Path) -> tuple[list[str], str]:
+    with h5py.File(path, "r") as handle:
+        count = int(handle["data"].attrs["num_demos"])
+        return [str(handle[f"data/demo_{i}"].attrs["checksum"]) for i in range(count)], str(
+            handle.attrs["checksum"]
+        )
+
+
+def test_an_interrupted_run_resumes_to_the_file_of_an_uninterrupted_one(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    settings = WipeDemoSettings(calibration_views=1)
+    whole = tmp_path / "whole.h5"
+    report = generate_wipe_dataset(whole, 5, SEED, settings, workers=2, batch_size=2, progress=False)
+    assert report.num_demos == 5 and report.resumed_from == 0
+
+    resumed = tmp_path / "resumed.h5"
+    original = DatasetWriter.append_batch
+    calls = []
+
+    def interrupt_second_batch(self: DatasetWriter[WipeDemo], demos: list[WipeDemo]) -> int:
+        calls.append(len(demos))
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+        return original(self, demos)
+
+    monkeypatch.setattr(DatasetWriter, "append_batch", interrupt_second_batch)
+    with pytest.raises(KeyboardInterrupt):
+        generate_wipe_dataset(resumed, 5, SEED, settings, workers=1, batch_size=2, progress=False)
+    monkeypatch.setattr(DatasetWriter, "append_batch", original)
+    with h5py.File(resumed, "r") as handle:
+        assert int(handle["data"].attrs["num_demos"]) == 2 and not handle.attrs["finalised"]
+
+    report = generate_wipe_dataset(resumed, 5, SEED, settings, workers=1, batch_size=2, progress=False)
+    assert report.resumed_from == 2 and report.num_demos == 5
+    assert _demo_checksums(resumed) == _demo_checksums(whole)  # worker count changed nothing either
+    assert len(DemoDataset(resumed, WipeDemo)) == 5
+
+    with pytest.raises(DatasetError, match="other settings or seed"):
+        generate_wipe_dataset(resumed, 5, SEED + 1, settings, workers=1, progress=False)
+    with pytest.raises(GenerationError, match="already holds 5"):
+        generate_wipe_dataset(resumed, 3, SEED, settings, workers=1, progress=False)
+
+
+def test_settings_and_arguments_are_checked_where_they_enter(tmp_path: Path) -> None:
+    with pytest.raises(GenerationError, match="task"):
+        WipeDemoSettings(task="mop")
+    with pytest.raises(GenerationError, match="table_height"):
+        WipeDemoSettings(table_height=0.3)
+    with pytest.raises(GenerationError, match="count"):
+        generate_wipe_dataset(tmp_path / "x.h5", 0, 0)
+    with pytest.raises(GenerationError, match="workers"):
+        generate_wipe_dataset(tmp_path / "x.h5", 3, 0, workers=0)
+    assert not (tmp_path / "x.h5").exists()
+    seeds = {demo_seed(0, i) for i in range(100)} | {demo_seed(1, i) for i in range(100)}
+    assert len(seeds) == 200 and demo_seed(3, 7) == demo_seed(3, 7)

@@ -1,0 +1,124 @@
+"""The scripted iCub teachers: paths in reach, human-like variability, stain coverage, lentil drags."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from tableclean.errors import SimulationError
+from tableclean.sim import TableWorld, random_lentil_scene, random_marker_scene, world_metrics
+from tableclean.sim.cleaning_physics import SpongePath
+from tableclean.sim.wipe_teacher import (
+    TEACHER_POINTS,
+    TeacherConfig,
+    demonstrate,
+    lentil_drag,
+    marker_wipe,
+    reach_band,
+)
+
+
+def _mean_distance(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.mean(np.linalg.norm(a - b, axis=1)))
+
+
+@pytest.mark.parametrize("arm", ["right", "left"])
+def test_teacher_paths_have_200_points_inside_the_reach_band(arm: str) -> None:
+    (x0, x1), (y0, y1) = reach_band(arm)
+    for seed in range(6):
+        for scene in (random_marker_scene(seed, arm), random_lentil_scene(seed, arm)):
+            path = demonstrate(scene, np.random.default_rng(seed))
+            assert path.points.shape == (TEACHER_POINTS, 2)
+            assert np.isfinite(path.points).all()
+            assert (path.points[:, 0] >= x0).all() and (path.points[:, 0] <= x1).all()
+            assert (path.points[:, 1] >= y0).all() and (path.points[:, 1] <= y1).all()
+            assert 0.5 < path.duration < 30.0
+            assert path.strokes >= 1
+
+
+def test_a_second_teacher_sample_on_the_same_scene_differs_by_a_few_centimetres() -> None:
+    distances = []
+    for seed in range(20):
+        scene = random_marker_scene(seed)
+        a = marker_wipe(scene, np.random.default_rng([seed, 1]))
+        b = marker_wipe(scene, np.random.default_rng([seed, 2]))
+        distances.append(_mean_distance(a.points, b.points))
+    mean = float(np.mean(distances))
+    assert 0.02 < mean < 0.07, f"mean point distance {100 * mean:.1f} cm"
+
+
+def test_zero_variability_gives_the_same_demonstration_every_time() -> None:
+    nominal = TeacherConfig(variability=0.0)
+    for make, scene in ((marker_wipe, random_marker_scene(3)), (lentil_drag, random_lentil_scene(3))):
+        a = make(scene, np.random.default_rng(1), nominal)
+        b = make(scene, np.random.default_rng(2), nominal)
+        np.testing.assert_array_equal(a.points, b.points)
+        assert a.duration == b.duration
+        # and more variability spreads the samples more
+        low = [
+            _mean_distance(
+                make(scene, np.random.default_rng(k), TeacherConfig(variability=0.3)).points, a.points
+            )
+            for k in range(5)
+        ]
+        high = [_mean_distance(make(scene, np.random.default_rng(k)).points, a.points) for k in range(5)]
+        assert np.mean(low) < np.mean(high)
+
+
+def test_marker_wipe_covers_the_stain_with_back_and_forth_strokes() -> None:
+    for seed in range(8):
+        scene = random_marker_scene(seed)
+        path = marker_wipe(scene, np.random.default_rng(seed))
+        assert path.strokes >= 2
+        ink = np.vstack([s.points_array() for s in scene.strokes])
+        # every ink vertex lies within the sponge's half swath (3 cm) of the path, with 1 cm of slack
+        nearest = np.min(np.linalg.norm(ink[:, None, :] - path.points[None, :, :], axis=2), axis=1)
+        assert nearest.max() < 0.04, f"seed {seed}: ink {100 * nearest.max():.1f} cm from the path"
+        # the strokes reverse: the velocity along the stroke axis changes sign at least once per stroke
+        axis = np.array([np.cos(path.direction), np.sin(path.direction)])
+        along = np.sign(np.diff(path.points @ axis))
+        along = along[along != 0]
+        assert np.count_nonzero(np.diff(along)) >= path.strokes - 1
+
+
+def test_the_hand_slows_down_in_the_turns() -> None:
+    for seed in range(4):
+        path = marker_wipe(
+            random_marker_scene(seed), np.random.default_rng(0), TeacherConfig(variability=0.0)
+        )
+        velocity = np.diff(path.points, axis=0)
+        step = np.linalg.norm(velocity, axis=1)  # distance per time step [m]
+        heading = np.unwrap(np.arctan2(velocity[:, 1], velocity[:, 0]))
+        curvature = np.abs(np.diff(heading)) / step[1:]
+        inner = slice(20, -20)  # away from the start and end ramps
+        k, s = curvature[inner], step[1:][inner]
+        turns, straights = s[k > np.quantile(k, 0.9)], s[k < np.quantile(k, 0.3)]
+        assert turns.mean() < 0.95 * straights.mean(), f"seed {seed}"
+
+
+def test_a_one_pass_lentil_drag_moves_the_cluster_toward_corner_o() -> None:
+    for seed in range(5):
+        scene = random_lentil_scene(seed)
+        world = TableWorld.from_scene(scene)
+        before = world_metrics(world).lentils
+        path = lentil_drag(scene, np.random.default_rng(seed))
+        # the drag heads to the corner: its end is nearer o than its start
+        o = np.asarray(scene.corner_o)
+        assert np.linalg.norm(path.points[-1] - o) < np.linalg.norm(path.points[0] - o) - 0.05
+        world.wipe(SpongePath(path.points, np.full(TEACHER_POINTS, 6.0)))
+        after = world_metrics(world).lentils
+        assert before is not None and after is not None
+        assert after.m2 < before.m2 - 0.05, f"seed {seed}: m2 {before.m2:.3f} -> {after.m2:.3f} m"
+
+
+def test_teachers_refuse_scenes_without_their_dirt_and_bad_configs() -> None:
+    with pytest.raises(SimulationError, match="marker strokes"):
+        marker_wipe(random_lentil_scene(0), np.random.default_rng(0))
+    with pytest.raises(SimulationError, match="lentils"):
+        lentil_drag(random_marker_scene(0), np.random.default_rng(0))
+    with pytest.raises(SimulationError, match="variability"):
+        TeacherConfig(variability=-0.5)
+    with pytest.raises(SimulationError, match="speed"):
+        TeacherConfig(speed=(0.3, 0.1))
+    with pytest.raises(SimulationError, match="arm"):
+        reach_band("middle")
