@@ -12,6 +12,9 @@ nothing robot-specific.
   checksummed, resumable), with torch views :class:`WipeTorchDataset` and
   :class:`SweepTorchDataset`.
 - :class:`WipeAugmenter`, :class:`SweepAugmenter`: the papers' augmentations, on the fly.
+- :class:`GmmPlanner` (paper 1) and :class:`DdmpPlanner` (paper 2) behind one
+  :class:`Planner` interface (:func:`load_planner`, ``plan``, ``plan_many``), and
+  :func:`train` (checkpoints, resume, DDP).
 """
 
 from tableclean.learning.augmentation import (
@@ -22,6 +25,8 @@ from tableclean.learning.augmentation import (
     WipeAugmenter,
     materialise,
 )
+from tableclean.learning.checkpoint import read_checkpoint, write_checkpoint
+from tableclean.learning.ddmp_planner import DdmpNetwork, DdmpPlanner, DdmpPlannerConfig, spatial_soft_argmax
 from tableclean.learning.demo_dataset import (
     DatasetWriter,
     DemoDataset,
@@ -43,22 +48,37 @@ from tableclean.learning.dmp import (
 )
 from tableclean.learning.gaussian_mixture import GaussianMixture, kmeans_plusplus
 from tableclean.learning.gmm_parameterisation import GmmFactors, GmmParameterisation
+from tableclean.learning.gmm_planner import GmmNetwork, GmmPlanner, GmmPlannerConfig
 from tableclean.learning.gmr import GmrResult, gaussian_mixture_regression, gaussian_mixture_regression_numpy
+from tableclean.learning.planner import DdmpOutputs, GmmOutputs, Planner, PlanOptions, PlanResult
+from tableclean.learning.planner import load as load_planner
 from tableclean.learning.tp_dmp import TpDmp, TpDmpConfig
+from tableclean.learning.train import TrainConfig, TrainResult, train
 from tableclean.learning.trajectory_loss import GAMMA_PAPER, TrajectoryLoss, trajectory_loss
 
 __all__ = [
     "GAMMA_PAPER",
     "PAPER_FACTOR",
     "DatasetWriter",
+    "DdmpNetwork",
+    "DdmpOutputs",
+    "DdmpPlanner",
+    "DdmpPlannerConfig",
     "DemoDataset",
     "Dmp",
     "DmpConfig",
     "DmpRollout",
     "GaussianMixture",
     "GmmFactors",
+    "GmmNetwork",
+    "GmmOutputs",
     "GmmParameterisation",
+    "GmmPlanner",
+    "GmmPlannerConfig",
     "GmrResult",
+    "PlanOptions",
+    "PlanResult",
+    "Planner",
     "SplitConfig",
     "SweepAugmentationConfig",
     "SweepAugmenter",
@@ -66,6 +86,8 @@ __all__ = [
     "SweepTorchDataset",
     "TpDmp",
     "TpDmpConfig",
+    "TrainConfig",
+    "TrainResult",
     "TrajectoryLoss",
     "WipeAugmentationConfig",
     "WipeAugmenter",
@@ -77,8 +99,13 @@ __all__ = [
     "gaussian_mixture_regression",
     "gaussian_mixture_regression_numpy",
     "kmeans_plusplus",
+    "load_planner",
     "materialise",
+    "read_checkpoint",
     "rollout",
     "rollout_torch",
+    "spatial_soft_argmax",
+    "train",
     "trajectory_loss",
+    "write_checkpoint",
 ]

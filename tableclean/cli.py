@@ -5,6 +5,10 @@ Commands:
         the end-to-end pipeline lands).
     calibrate: compute the virtual camera's G correction (paper 1 eq. 4) from
         ArUco markers on the table, from a camera image or the simulated world.
+    train: train the GMM planner (paper 1) or the Deep-DMP planner (paper 2) on a data set,
+        with checkpoints, resume, metrics.csv and curves.png (``tableclean.learning.train``).
+    generate: make a demonstration data set (iCub wipes, paper 1, or KUKA sweeps, paper 2),
+        resumable, with a progress bar and worker processes.
 """
 
 from __future__ import annotations
@@ -14,12 +18,23 @@ import json
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from tableclean.control import ToolPlacer
-from tableclean.errors import CalibrationFileError, ImageFormatError, JointValueError, TableCleanError
+from tableclean.errors import (
+    CalibrationFileError,
+    GenerationError,
+    ImageFormatError,
+    JointValueError,
+    TableCleanError,
+)
+from tableclean.learning.train import add_train_arguments, run_from_args
 from tableclean.robots import ARMS, ICubArmModel, RobotModel, load_robot
+
+if TYPE_CHECKING:
+    from tableclean.sim.wipe_demos import GenerationReport
 
 
 def _place_on_table(robot: RobotModel, height: float | None) -> dict[str, object]:
@@ -212,6 +227,82 @@ def _calibrate(args: argparse.Namespace) -> int:
     return 0
 
 
+#: Default demonstration counts: paper 1 recorded 659 wipes, paper 2 generated 50 sweeps.
+_DEFAULT_COUNTS = {"wipe-marker": 659, "wipe-lentils": 659, "wipe": 659, "sweep": 50}
+
+
+def _generate_sweep(out: Path, count: int, seed: int, progress: bool) -> GenerationReport:
+    """Write ``count`` sweep motions to ``out`` in atomic batches, resuming what the file holds."""
+    import math
+    import time
+
+    from tqdm import tqdm
+
+    from tableclean.learning.demo_dataset import DatasetWriter, SplitConfig, SweepDemo
+    from tableclean.sim.sweep_demos import SWEEP_SETTINGS, make_sweep_demos
+    from tableclean.sim.wipe_demos import GenerationReport, default_batch_size
+
+    start = time.perf_counter()
+    batch = default_batch_size(count)
+    with DatasetWriter(out, SweepDemo, settings=SWEEP_SETTINGS, seed=seed) as writer:
+        done = writer.existing_count()
+        if done > count:
+            raise GenerationError(f"{out} already holds {done} sweeps, more than the {count} asked for")
+        made = time.perf_counter()
+        with tqdm(total=count, initial=done, desc="sweep demos", unit="demo", disable=not progress) as bar:
+            for first in range(done, count, batch):
+                demos = make_sweep_demos(min(batch, count - first), seed, first=first)
+                writer.append_batch(demos)
+                bar.update(len(demos))
+        made = time.perf_counter() - made
+        split = writer.finalise(SplitConfig(0.7, seed=seed))
+        total = writer.existing_count()
+    per_demo = made / (count - done) if count > done else math.nan
+    return GenerationReport(out, total, done, time.perf_counter() - start, per_demo, split)
+
+
+def _generate(args: argparse.Namespace) -> int:
+    from tableclean.sim.wipe_demos import WipeDemoSettings, generate_wipe_dataset
+
+    count = _DEFAULT_COUNTS[args.task] if args.count is None else args.count
+    out = Path(args.out or f"out/{args.task}_demos.h5")
+    try:
+        if args.task == "sweep":
+            report = _generate_sweep(out, count, args.seed, not args.no_progress)
+        else:
+            settings = WipeDemoSettings(task=args.task, arm=args.arm, table_height=args.table_height)
+            report = generate_wipe_dataset(
+                out, count, args.seed, settings, workers=args.workers, progress=not args.no_progress
+            )
+    except KeyboardInterrupt:
+        print(
+            f"tableclean generate: interrupted; {out} keeps every complete batch. "
+            "Run the same command again to resume.",
+            file=sys.stderr,
+        )
+        return 130
+    summary = {
+        "task": args.task,
+        "out": str(report.path),
+        "count": report.num_demos,
+        "resumed_from": report.resumed_from,
+        "seconds": round(report.seconds, 2),
+        "ms_per_demo": None if np.isnan(report.demo_seconds) else round(1e3 * report.demo_seconds, 1),
+        "train": len(report.split.train),
+        "test": len(report.split.test),
+    }
+    if args.json:
+        print(json.dumps(summary, indent=2))
+        return 0
+    resumed = f", resumed after {report.resumed_from}" if report.resumed_from else ""
+    per_demo = "" if summary["ms_per_demo"] is None else f", {summary['ms_per_demo']} ms per demo"
+    print(
+        f"wrote {report.num_demos} {args.task} demos to {report.path} in {report.seconds:.1f} s"
+        f"{per_demo}{resumed}; split {summary['train']} train / {summary['test']} test"
+    )
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``tableclean``."""
     parser = argparse.ArgumentParser(prog="tableclean", description=__doc__.splitlines()[0])
@@ -257,6 +348,48 @@ def build_parser() -> argparse.ArgumentParser:
     cal.add_argument("--png", help="before/after figure (default: the calibration file with .png)")
     cal.add_argument("--json", action="store_true", help="print machine-readable JSON")
     cal.set_defaults(run=_calibrate)
+
+    train = commands.add_parser(
+        "train",
+        help="train a planner (gmm: paper 1, ddmp: paper 2) on a data set",
+        description="Train a planner with progress, an atomic checkpoint every epoch (--resume continues "
+        "after any interruption), metrics.csv and curves.png. For several processes or machines run "
+        "`torchrun --nproc-per-node N -m tableclean.learning.train` with the same options.",
+    )
+    add_train_arguments(train)
+    train.set_defaults(run=run_from_args)
+
+    gen = commands.add_parser(
+        "generate",
+        help="make a demonstration data set (wipe: paper 1 iCub, sweep: paper 2 KUKA)",
+        description="Generate demonstrations with the scripted teachers, executed through the tracker, into "
+        "one HDF5 file (tableclean.learning.demo_dataset) with a 70/30 split. Re-running on the same --out "
+        "with the same options resumes where an interrupted run stopped.",
+    )
+    gen.add_argument(
+        "--task",
+        choices=tuple(_DEFAULT_COUNTS),
+        default="wipe",
+        help="wipe-marker, wipe-lentils, wipe (both, alternating) or sweep (default wipe)",
+    )
+    gen.add_argument(
+        "--count", type=_at_least(1), help="demos in the set (default 659 for wipe, as paper 1; 50 for sweep)"
+    )
+    gen.add_argument("--seed", type=_at_least(0), default=0, help="data-set seed (default 0)")
+    gen.add_argument("--out", help="HDF5 file (default out/<task>_demos.h5)")
+    gen.add_argument(
+        "--workers", type=_at_least(1), default=2, help="worker processes for wipe demos (default 2)"
+    )
+    gen.add_argument("--arm", choices=ARMS, default="right", help="iCub arm of wipe demos (default right)")
+    gen.add_argument(
+        "--table-height",
+        type=float,
+        default=-0.01,
+        help="recording table height h_t of wipe demos [m] (default -0.01, as paper 1)",
+    )
+    gen.add_argument("--no-progress", action="store_true", help="no progress bar")
+    gen.add_argument("--json", action="store_true", help="print machine-readable JSON")
+    gen.set_defaults(run=_generate)
     return parser
 
 

@@ -1,0 +1,292 @@
+r"""The GMM planner of paper 1 (II-B, III-C): virtual image -> 5-component GMM -> GMR trajectory.
+
+A CNN maps the (240, 320, 3) virtual image to the 45 outputs of
+:class:`~tableclean.learning.gmm_parameterisation.GmmParameterisation`: K = 5 means over
+(t, x, y) and their Cholesky factors, Sigma_k = L_k L_k^T with exp on the diagonal. GMR
+(paper 1, II-C) conditions each component on t and gives the trajectory mean mu(n) (200, 2)
+[m] and covariance Sigma(n) (200, 2, 2) [m^2]; training minimises paper 1 eq. 7 on them.
+
+Time is normalised inside the model: sample n of N = 200 has t = n / (N - 1) in [0, 1], so
+the time and space spreads have comparable sizes for EM and for the saturated exp.
+
+Two architectures share the head:
+
+- ``alexnet`` (paper 1, II-B): the 320 x 240 image through AlexNet's 5 convolutions
+  (11x11/4, 5x5, 3x3 x 3, ReLU, 3 max-pools), flattened, fully connected to a 4096 latent, then
+  to 45; dropout 0.5 on the inputs of both fully connected layers (paper 1, III-C).
+- ``small`` (default, for CPU training): the image averaged 2 x 2 to 160 x 120 (by
+  :meth:`GmmNetwork.prepare`, once per image at loading), a 4 x 4
+  stride-4 patch convolution and two 3 x 3 stride-2 convolutions (16, 32, 64 channels, ReLU),
+  flattened (64 x 8 x 10), fully connected to a 128 latent, then to 45.
+
+The output bias is set from an EM fit of the training trajectories' (t, x, y) points
+(:meth:`GmmNetwork.init_output_bias`), and the output weights start small, so the untrained
+network already plans the mean motion of the training set.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass
+from typing import Any, ClassVar, Literal
+
+import numpy as np
+import torch
+from numpy.typing import ArrayLike, NDArray
+from torch import nn
+
+from tableclean.errors import LearningInputError, NotFittedError
+from tableclean.learning.gaussian_mixture import GaussianMixture
+from tableclean.learning.gmm_parameterisation import GmmParameterisation
+from tableclean.learning.gmr import GmrResult, gaussian_mixture_regression
+from tableclean.learning.planner import GmmOutputs, Planner, PlanOptions, PlanResult
+
+#: Virtual image (rows, columns, channels): paper 1 eq. 3 at 240 px/m.
+GMM_IMAGE_SHAPE = (240, 320, 3)
+#: Trajectory samples per motion (paper 1 resamples every demonstration to 200).
+GMM_TRAJECTORY_POINTS = 200
+#: Architectures of :class:`GmmNetwork`.
+GmmArch = Literal["small", "alexnet"]
+GMM_ARCHS: tuple[str, ...] = ("small", "alexnet")
+
+
+@dataclass(frozen=True)
+class GmmPlannerConfig:
+    """Architecture of the GMM planner.
+
+    Attributes:
+        arch: ``"small"`` (default) or ``"alexnet"`` (paper 1).
+        n_components: K, mixture components (5 in paper 1).
+        n_points: trajectory samples N (200 in paper 1).
+        dropout: dropout probability on the inputs of the fully connected layers; None gives
+            0.5 for ``alexnet`` (paper 1, III-C) and 0.0 for ``small``.
+        output_weight_std: standard deviation of the initial output weights; small, so the
+            bias (the EM fit) dominates at the start.
+    """
+
+    arch: GmmArch = "small"
+    n_components: int = 5
+    n_points: int = GMM_TRAJECTORY_POINTS
+    dropout: float | None = None
+    output_weight_std: float = 1e-3
+
+    def __post_init__(self) -> None:
+        if self.arch not in GMM_ARCHS:
+            raise LearningInputError(f"arch: expected one of {', '.join(GMM_ARCHS)}, got {self.arch!r}.")
+        if self.n_components < 1 or self.n_points < 2:
+            raise LearningInputError(
+                f"n_components >= 1 and n_points >= 2 expected, got {self.n_components}, {self.n_points}."
+            )
+        if self.dropout is not None and not 0.0 <= self.dropout < 1.0:
+            raise LearningInputError(f"dropout: expected a probability in [0, 1), got {self.dropout}.")
+        if not 0.0 <= self.output_weight_std < 1.0:
+            raise LearningInputError(f"output_weight_std: expected [0, 1), got {self.output_weight_std}.")
+
+    @property
+    def dropout_p(self) -> float:
+        """The dropout probability in use."""
+        if self.dropout is not None:
+            return self.dropout
+        return 0.5 if self.arch == "alexnet" else 0.0
+
+    def to_json(self) -> str:
+        """Canonical JSON (sorted keys)."""
+        return json.dumps(asdict(self), sort_keys=True)
+
+    @classmethod
+    def from_json(cls, text: str) -> GmmPlannerConfig:
+        """The config from :meth:`to_json`."""
+        return cls(**json.loads(text))
+
+
+def _features(arch: str) -> tuple[nn.Sequential, int]:
+    """Convolution trunk for prepared inputs (see :meth:`GmmNetwork.prepare`) and its flattened size."""
+    if arch == "alexnet":
+        trunk = nn.Sequential(
+            nn.Conv2d(3, 64, 11, stride=4, padding=2),
+            nn.ReLU(inplace=True),
+            nn.MaxPool2d(3, 2),
+            nn.Conv2d(64, 192, 5, padding=2),
+            nn.ReLU(inplace=True),
+            nn.MaxPool2d(3, 2),
+            nn.Conv2d(192, 384, 3, padding=1),
+            nn.ReLU(inplace=True),
+            nn.Conv2d(384, 256, 3, padding=1),
+            nn.ReLU(inplace=True),
+            nn.Conv2d(256, 256, 3, padding=1),
+            nn.ReLU(inplace=True),
+            nn.MaxPool2d(3, 2),
+        )
+        return trunk, 256 * 6 * 9
+    trunk = nn.Sequential(
+        nn.Conv2d(3, 16, 4, stride=4),  # 120 x 160 -> 30 x 40
+        nn.ReLU(inplace=True),
+        nn.Conv2d(16, 32, 3, stride=2, padding=1),  # -> 15 x 20
+        nn.ReLU(inplace=True),
+        nn.Conv2d(32, 64, 3, stride=2, padding=1),  # -> 8 x 10
+        nn.ReLU(inplace=True),
+    )
+    return trunk, 64 * 8 * 10
+
+
+class GmmNetwork(nn.Module):
+    """The CNN of paper 1: (B, 3, 240, 320) float32 RGB in [0, 1] -> (B, 45) GMM outputs.
+
+    Args:
+        config: the architecture.
+    """
+
+    times: torch.Tensor
+
+    def __init__(self, config: GmmPlannerConfig) -> None:
+        super().__init__()
+        self.config = config
+        self.parameterisation = GmmParameterisation(n_components=config.n_components, n_dims=3)
+        self.features: nn.Sequential
+        self.features, flat = _features(config.arch)
+        latent = 4096 if config.arch == "alexnet" else 128
+        self.head = nn.Sequential(
+            nn.Flatten(),
+            nn.Dropout(config.dropout_p),
+            nn.Linear(flat, latent),
+            nn.ReLU(inplace=True),
+            nn.Dropout(config.dropout_p),
+            nn.Linear(latent, self.parameterisation.n_outputs),
+        )
+        output = self.output_layer
+        nn.init.normal_(output.weight, std=config.output_weight_std)
+        nn.init.zeros_(output.bias)
+        times = torch.linspace(0.0, 1.0, config.n_points, dtype=torch.float32)
+        self.register_buffer("times", times, persistent=False)
+
+    @property
+    def output_layer(self) -> nn.Linear:
+        """The last fully connected layer (45 outputs)."""
+        layer = self.head[-1]
+        if not isinstance(layer, nn.Linear):
+            raise TypeError("the head must end in nn.Linear")
+        return layer
+
+    @property
+    def input_shape(self) -> tuple[int, int, int]:
+        """(3, rows, columns) of the prepared input: (3, 120, 160) for ``small``, (3, 240, 320) else."""
+        return (3, 120, 160) if self.config.arch == "small" else (3, 240, 320)
+
+    def prepare(self, images: torch.Tensor) -> torch.Tensor:
+        """Virtual images (B, 3, 240, 320) float RGB in [0, 1] -> network input in [-1, 1].
+
+        ``small`` averages 2 x 2 pixel blocks (to 120 x 160). Training prepares every image
+        once, when it is loaded, rather than in each step: at batch 200 this resize and rescale
+        cost more than the network's forward and backward passes together.
+        """
+        if self.config.arch == "small":
+            images = nn.functional.avg_pool2d(images, 2)
+        return images * 2.0 - 1.0
+
+    def forward(self, prepared: torch.Tensor) -> torch.Tensor:
+        """Prepared inputs (B, *input_shape) -> (B, 45) outputs (float32, also under autocast)."""
+        return self.head(self.features(prepared)).float()
+
+    def regress(self, outputs: torch.Tensor) -> GmrResult[torch.Tensor]:
+        """GMR of the outputs at t = n / (N - 1): means (B, N, 2) [m], covariances (B, N, 2, 2) [m^2]."""
+        gmm = self.parameterisation.to_gmm(outputs)
+        return gaussian_mixture_regression(gmm.means, gmm.scale_tril, self.times.to(outputs.dtype))
+
+    @torch.no_grad()
+    def init_output_bias(self, trajectories: ArrayLike, seed: int = 0) -> NDArray[np.float64]:
+        """Set the output bias to the GMM that EM fits to the trajectories' (t, x, y) points.
+
+        EM starts from the labels of K equal time slices, so the components lie along the
+        motion in time order; it fits every 4th sample of at most 200 trajectories (drawn with
+        ``seed``), and is deterministic given ``seed``.
+
+        Args:
+            trajectories: (M, N, 2) training trajectories (x, y) [m].
+            seed: EM's random state.
+
+        Returns:
+            (45,) the bias set.
+
+        Raises:
+            LearningInputError: trajectories of the wrong shape or not finite.
+        """
+        paths = np.asarray(trajectories, dtype=np.float64)
+        n_points = self.config.n_points
+        if paths.ndim != 3 or paths.shape[1:] != (n_points, 2) or paths.shape[0] < 1:
+            raise LearningInputError(f"trajectories: expected (M, {n_points}, 2) [m], got {paths.shape}.")
+        if not np.all(np.isfinite(paths)):
+            raise LearningInputError("trajectories: hold NaN or infinite values.")
+        k = self.config.n_components
+        t = np.linspace(0.0, 1.0, n_points)
+        points = np.concatenate([np.broadcast_to(t, paths.shape[:2])[..., None], paths], axis=-1)
+        # At most ~10,000 points: every 4th sample of at most 200 paths (drawn with the seed) keeps
+        # the mean motion and makes EM take ~1 s rather than minutes on a large set.
+        if points.shape[0] > 200:
+            chosen = np.random.default_rng(seed).choice(points.shape[0], 200, replace=False)
+            points = points[np.sort(chosen)]
+        points = points[:, ::4].reshape(-1, 3)
+        labels = np.minimum((points[:, 0] * k).astype(np.int64), k - 1)
+        # reg_covar 1e-6: a 1 mm floor in x, y [m]; 0.001 of the unit time span in t. tol is on
+        # the mean log-likelihood per point: 1e-4 is far below what changes the mean motion.
+        mixture = GaussianMixture(k, reg_covar=1e-6, tol=1e-4, max_iter=100, random_state=seed).fit(
+            points, init_labels=labels
+        )
+        means, covariances = mixture.means_, mixture.covariances_
+        if means is None or covariances is None:
+            raise NotFittedError("EM returned no mixture")
+        order = np.argsort(means[:, 0])
+        bias = self.parameterisation.to_outputs(means[order], covariances[order])
+        self.output_layer.bias.copy_(torch.as_tensor(bias, dtype=torch.float32))
+        return bias
+
+
+def parameter_count(module: nn.Module) -> int:
+    """Number of trainable parameters of ``module``."""
+    return sum(p.numel() for p in module.parameters() if p.requires_grad)
+
+
+class GmmPlanner(Planner[GmmOutputs]):
+    """Paper 1's planner behind :class:`~tableclean.learning.planner.Planner`.
+
+    ``plan(image)`` returns the (200, 2) GMR mean [m], its (200, 2, 2) covariance [m^2] and
+    :class:`~tableclean.learning.planner.GmmOutputs`. It takes no :class:`PlanOptions`.
+
+    Args:
+        config: the architecture; default ``small``.
+        network: an existing network of that config (for example, trained); None builds one.
+    """
+
+    kind: ClassVar[str] = "gmm"
+    image_shape: ClassVar[tuple[int, int, int]] = GMM_IMAGE_SHAPE
+
+    def __init__(self, config: GmmPlannerConfig | None = None, network: GmmNetwork | None = None) -> None:
+        self.config = config or GmmPlannerConfig()
+        self._network = network if network is not None else GmmNetwork(self.config)
+
+    @property
+    def network(self) -> GmmNetwork:
+        """The :class:`GmmNetwork`."""
+        return self._network
+
+    @classmethod
+    def from_payload(cls, payload: dict[str, Any]) -> GmmPlanner:
+        """The planner of a checkpoint payload (see ``checkpoint.py``), in eval mode."""
+        planner = cls(GmmPlannerConfig.from_json(payload["planner_config"]))
+        planner.network.load_state_dict(payload["model"])
+        planner.network.eval()
+        return planner
+
+    @torch.no_grad()
+    def _plan_batch(self, images: torch.Tensor, options: PlanOptions) -> PlanResult[GmmOutputs]:
+        if options != PlanOptions():
+            raise LearningInputError(
+                "options: the GMM planner plans from the image alone; pass no start, goal or tau."
+            )
+        network = self.network
+        outputs = network(network.prepare(images))
+        result = network.regress(outputs)
+        gmm = network.parameterisation.to_gmm(outputs)
+        covariances = gmm.scale_tril @ gmm.scale_tril.transpose(-1, -2)
+        raw = GmmOutputs(outputs.double().numpy(), gmm.means.double().numpy(), covariances.double().numpy())
+        times = np.arange(self.config.n_points, dtype=np.float64)
+        return PlanResult(result.means.double().numpy(), times, result.covariances.double().numpy(), raw)

@@ -1,0 +1,928 @@
+r"""Training of both planners: ``tableclean train``, ``python -m tableclean.learning.train``, torchrun.
+
+**GMM planner** (paper 1, III-C): Adam (learning rate a setting, 1e-3 by default; paper 1 gives
+none), batch 200, the paper-1 loss (eq. 7) with gamma = 100, the data set's 70/30 split, the
+epoch count a setting; optional factor-21 augmentation (:class:`WipeAugmenter`) and bf16
+autocast on the CPU. The output bias starts from an EM fit of the training trajectories.
+MAE is the mean over the 200 points and both coordinates of |mu(n) - T(n)| [m]; paper 1
+reports it in cm. Train metrics come from the training passes (augmented, dropout on); test
+metrics from an eval pass over the test split. ``test_mae_mean_m`` is the MAE of the mean
+training trajectory on the test split, the baseline a planner must beat.
+
+**Deep-DMP planner** (paper 2, III-A.3), three stages, each ``epochs`` long unless
+``stage_epochs`` says otherwise, with Adam (beta 0.9, 0.999, eps 1e-8), MSE and batches of 100
+motions:
+
+1. the convolutions through the soft-argmax on the object position, learning rate 1e-3.
+   Paper 2 trains this on images with inserted objects; pass a ``SweepAugmenter`` in insert
+   mode as ``stage1_augmenter`` for that (the object images come from the simulated world);
+   without one it trains on the marker positions of the set;
+2. the fully connected layers on (marker position, s) -> forcing terms, learning rate 0.01
+   halved every 20 epochs down to 1e-4;
+3. end to end, learning rate 1e-3 halved every 3 epochs down to 1e-4.
+
+The forcing terms are compared in units of their per-DoF training standard deviation.
+
+**Outputs** in the output folder: ``checkpoint.pt`` (see ``checkpoint.py``), written
+atomically after every epoch; ``metrics.csv``, one row per epoch, rewritten atomically;
+``curves.png``, training and test curves as in paper 1, Fig. 6 (loss on the left axis in blue,
+MAE or position error on the right in orange; train solid, test dashed), every
+``plot_every`` epochs and at the end.
+
+**Resume**: ``resume=True`` (``--resume``) continues from ``checkpoint.pt`` after any
+interruption, SIGKILL included, losing at most the epoch in progress. The checkpoint's
+training config must equal this one, except ``epochs`` for the GMM planner (training may be
+extended) and the run-time settings ``device``, ``threads``, ``num_workers``, ``plot_every``;
+the data set must have the same kind, schema version and checksum. Otherwise
+:class:`~tableclean.errors.CheckpointMismatchError` lists the differences. Without
+``resume``, an existing checkpoint in the folder is refused rather than overwritten.
+
+**Reproducibility**: every random draw is seeded from ``seed``: the initial weights, EM,
+the batch order of epoch e (a permutation from a generator seeded with (seed, e)), and the
+dropout of epoch e (the torch generator is reseeded with (seed, e, rank) at each epoch's
+start). So a run, a resumed run, and a DDP run over W processes with the same global batch
+see the same batches; the last reproduces the single-process run up to the order of float
+sums. Seeded runs are reproducible on one machine with the same thread count.
+
+**Distributed**: under ``torchrun`` (``WORLD_SIZE`` set), the process group starts with NCCL
+where CUDA is in use and gloo otherwise, and the model is wrapped in
+``DistributedDataParallel``. Each global batch of B samples is split across the W ranks
+(rank r takes samples r, r + W, ...); each rank's loss is the sum over its samples times W / B,
+so the all-reduced mean gradient equals the single-process gradient of the batch. A final
+batch with fewer than W samples is dropped. Rank 0 writes the outputs; all ranks resume from
+the same checkpoint.
+"""
+
+from __future__ import annotations
+
+import abc
+import argparse
+import csv
+import io
+import json
+import math
+import os
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+from typing import Any, Literal, NamedTuple
+
+import numpy as np
+import torch
+import torch.distributed as dist
+from torch import nn
+from torch.utils.data import DataLoader, Dataset
+from tqdm import tqdm
+
+from tableclean.errors import CheckpointError, CheckpointMismatchError, LearningInputError, TableCleanError
+from tableclean.learning.augmentation import WipeAugmentationConfig, WipeAugmenter
+from tableclean.learning.checkpoint import read_checkpoint, write_checkpoint
+from tableclean.learning.ddmp_planner import DdmpNetwork, DdmpPlanner, DdmpPlannerConfig, px_to_position
+from tableclean.learning.demo_dataset import (
+    SCHEMA_VERSION,
+    DemoDataset,
+    SweepAugmenterLike,
+    SweepDemo,
+    SweepTorchDataset,
+    WipeDemo,
+    WipeTorchDataset,
+)
+from tableclean.learning.gmm_planner import GmmNetwork, GmmPlanner, GmmPlannerConfig
+from tableclean.learning.planner import Planner
+from tableclean.learning.trajectory_loss import GAMMA_PAPER, trajectory_loss
+
+PlannerKind = Literal["gmm", "ddmp"]
+PLANNERS: tuple[str, ...] = ("gmm", "ddmp")
+CHECKPOINT_NAME = "checkpoint.pt"
+METRICS_NAME = "metrics.csv"
+CURVES_NAME = "curves.png"
+#: Training-config fields that may change between a run and its resumption.
+RUNTIME_FIELDS = ("device", "threads", "num_workers", "plot_every")
+
+
+class StageSchedule(NamedTuple):
+    """A learning-rate schedule: lr = max(floor, start * factor ** (epoch // every)).
+
+    Attributes:
+        start: initial learning rate.
+        every: epochs between decays (0: constant).
+        factor: decay factor.
+        floor: smallest learning rate.
+    """
+
+    start: float
+    every: int = 0
+    factor: float = 0.5
+    floor: float = 0.0
+
+    def rate(self, epoch_in_stage: int) -> float:
+        """The learning rate of an epoch counted from the start of the stage."""
+        if self.every <= 0:
+            return self.start
+        return max(self.floor, self.start * self.factor ** (epoch_in_stage // self.every))
+
+
+#: Paper 2, III-A.3: the learning rates of the three D-DMP stages.
+DDMP_SCHEDULES = (
+    StageSchedule(1e-3),
+    StageSchedule(1e-2, every=20, factor=0.5, floor=1e-4),
+    StageSchedule(1e-3, every=3, factor=0.5, floor=1e-4),
+)
+DDMP_STAGE_NAMES = ("convs", "fc", "end-to-end")
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Settings of a training run.
+
+    Attributes:
+        planner: ``"gmm"`` (paper 1) or ``"ddmp"`` (paper 2).
+        arch: GMM architecture, ``"small"`` or ``"alexnet"``.
+        epochs: GMM epochs; for the D-DMP the epochs of each stage unless ``stage_epochs``.
+        stage_epochs: D-DMP epochs of the three stages, or None.
+        batch_size: global batch; None gives 200 (GMM, paper 1) or 100 motions (D-DMP, paper 2).
+        learning_rate: Adam's learning rate of the GMM planner (the D-DMP uses paper 2's schedules).
+        gamma: gain of the covariance term of paper 1 eq. 7.
+        dropout: GMM dropout on the fully connected layers; None: the architecture's default.
+        augment_factor: GMM augmentation factor (21 in paper 1); 1 trains on the demos as stored.
+        seed: seed of everything random.
+        device: ``"cpu"``, ``"cuda"`` or ``"auto"`` (CUDA when available).
+        threads: torch CPU threads; None: all cores, shared among the local ranks.
+        bf16: bf16 autocast of the GMM network's forward pass on the CPU.
+        num_workers: DataLoader worker processes (0: load in the training process).
+        plot_every: write ``curves.png`` every this many epochs (and at the end).
+    """
+
+    planner: PlannerKind = "gmm"
+    arch: str = "small"
+    epochs: int = 10
+    stage_epochs: tuple[int, int, int] | None = None
+    batch_size: int | None = None
+    learning_rate: float = 1e-3
+    gamma: float = GAMMA_PAPER
+    dropout: float | None = None
+    augment_factor: int = 1
+    seed: int = 0
+    device: str = "cpu"
+    threads: int | None = None
+    bf16: bool = False
+    num_workers: int = 0
+    plot_every: int = 10
+
+    def __post_init__(self) -> None:
+        if self.planner not in PLANNERS:
+            raise LearningInputError(f"planner: expected one of {', '.join(PLANNERS)}, got {self.planner!r}.")
+        if self.stage_epochs is not None:
+            object.__setattr__(self, "stage_epochs", tuple(int(e) for e in self.stage_epochs))
+            if len(self.stage_epochs) != 3 or min(self.stage_epochs) < 0:
+                raise LearningInputError(f"stage_epochs: expected 3 counts >= 0, got {self.stage_epochs}.")
+        checks = (
+            ("epochs", self.epochs, 1),
+            ("augment_factor", self.augment_factor, 1),
+            ("seed", self.seed, 0),
+            ("num_workers", self.num_workers, 0),
+            ("plot_every", self.plot_every, 1),
+        )
+        for name, value, low in checks:
+            if isinstance(value, bool) or not isinstance(value, int) or value < low:
+                raise LearningInputError(f"{name}: expected an integer >= {low}, got {value!r}.")
+        if self.batch_size is not None and self.batch_size < 1:
+            raise LearningInputError(f"batch_size: expected >= 1, got {self.batch_size}.")
+        if self.threads is not None and self.threads < 1:
+            raise LearningInputError(f"threads: expected >= 1, got {self.threads}.")
+        if not (math.isfinite(self.learning_rate) and self.learning_rate > 0):
+            raise LearningInputError(f"learning_rate: expected > 0, got {self.learning_rate}.")
+        if not (math.isfinite(self.gamma) and self.gamma >= 0):
+            raise LearningInputError(f"gamma: expected >= 0, got {self.gamma}.")
+        if self.device not in ("cpu", "cuda", "auto"):
+            raise LearningInputError(f"device: expected 'cpu', 'cuda' or 'auto', got {self.device!r}.")
+        if self.device == "cuda" and not torch.cuda.is_available():
+            raise LearningInputError("device: 'cuda' asked for, but torch sees no CUDA device; use 'cpu'.")
+        if self.planner == "gmm":
+            GmmPlannerConfig(arch=self.arch, dropout=self.dropout)  # type: ignore[arg-type]
+
+    @property
+    def global_batch(self) -> int:
+        """The global batch size in use."""
+        if self.batch_size is not None:
+            return self.batch_size
+        return 200 if self.planner == "gmm" else 100
+
+    @property
+    def stages(self) -> tuple[int, ...]:
+        """Epochs per stage: (epochs,) for the GMM, three counts for the D-DMP."""
+        if self.planner == "gmm":
+            return (self.epochs,)
+        return self.stage_epochs if self.stage_epochs is not None else (self.epochs,) * 3
+
+    @property
+    def total_epochs(self) -> int:
+        """Epochs of the whole run."""
+        return sum(self.stages)
+
+    def planner_config(self) -> GmmPlannerConfig | DdmpPlannerConfig:
+        """The architecture config of the planner trained."""
+        if self.planner == "gmm":
+            return GmmPlannerConfig(arch=self.arch, dropout=self.dropout)  # type: ignore[arg-type]
+        return DdmpPlannerConfig()
+
+    def to_json(self) -> str:
+        """Canonical JSON (sorted keys)."""
+        return json.dumps(asdict(self), sort_keys=True)
+
+    @classmethod
+    def from_json(cls, text: str) -> TrainConfig:
+        """The config from :meth:`to_json`."""
+        return cls(**json.loads(text))
+
+
+class TrainResult(NamedTuple):
+    """What a run produced.
+
+    Attributes:
+        planner: the trained planner, in eval mode.
+        history: one dict of metrics per epoch (the rows of ``metrics.csv``).
+        checkpoint: path of ``checkpoint.pt``.
+    """
+
+    planner: Planner[Any]
+    history: list[dict[str, float]]
+    checkpoint: Path
+
+
+# --------------------------------------------------------------------------- distributed set-up
+
+
+@dataclass(frozen=True)
+class _Dist:
+    rank: int
+    world: int
+    device: torch.device
+
+    @property
+    def main(self) -> bool:
+        return self.rank == 0
+
+    def all_sum(self, values: Sequence[float]) -> list[float]:
+        """Sum a few floats over the ranks (float64)."""
+        tensor = torch.tensor(list(values), dtype=torch.float64)
+        if self.world > 1:
+            if self.device.type == "cuda":
+                tensor = tensor.to(self.device)
+            dist.all_reduce(tensor)
+        return [float(v) for v in tensor.cpu()]
+
+    def barrier(self) -> None:
+        if self.world > 1:
+            dist.barrier()
+
+
+def _start_distributed(config: TrainConfig) -> _Dist:
+    use_cuda = config.device == "cuda" or (config.device == "auto" and torch.cuda.is_available())
+    world = int(os.environ.get("WORLD_SIZE", "1"))
+    rank = int(os.environ.get("RANK", "0"))
+    local_rank = int(os.environ.get("LOCAL_RANK", "0"))
+    local_world = int(os.environ.get("LOCAL_WORLD_SIZE", "1"))
+    if config.threads is not None:
+        torch.set_num_threads(config.threads)
+    elif local_world > 1:
+        torch.set_num_threads(max(1, (os.cpu_count() or 1) // local_world))
+    device = torch.device(f"cuda:{local_rank}" if use_cuda else "cpu")
+    if use_cuda:
+        torch.cuda.set_device(device)
+    if world > 1 and not dist.is_initialized():
+        dist.init_process_group(backend="nccl" if use_cuda else "gloo")
+    return _Dist(rank, world, device)
+
+
+def epoch_batches(
+    count: int, batch: int, seed: int, epoch: int, rank: int = 0, world: int = 1
+) -> list[list[int]]:
+    """The sample indices of each batch of an epoch on one rank.
+
+    The permutation of the ``count`` samples is seeded with (seed, epoch); global batch j holds
+    permuted samples [j B, (j + 1) B); rank r takes every W-th of them from r. A final batch
+    with fewer than W samples is dropped, so every rank has the same number of batches.
+
+    Args:
+        count: samples in the epoch.
+        batch: global batch size B.
+        seed: run seed.
+        epoch: epoch index.
+        rank: this rank r.
+        world: number of ranks W.
+
+    Returns:
+        One list of sample indices per batch.
+    """
+    generator = torch.Generator().manual_seed(seed * 1_000_003 + epoch)
+    order = torch.randperm(count, generator=generator).tolist()
+    batches = [order[start : start + batch] for start in range(0, count, batch)]
+    return [b[rank::world] for b in batches if len(b) >= world]
+
+
+# --------------------------------------------------------------------------- data
+
+
+class _Samples(Dataset[tuple[torch.Tensor, ...]]):
+    """A split as tuples of tensors, transformed once per read (and cached when it cannot change)."""
+
+    def __init__(
+        self,
+        view: Dataset[Any],
+        transform: Callable[[Any], tuple[torch.Tensor, ...]],
+        length: int,
+        cache: bool,
+    ) -> None:
+        self.view, self.transform, self.length, self.cache = view, transform, length, cache
+        self._memory: dict[int, tuple[torch.Tensor, ...]] = {}
+
+    def __len__(self) -> int:
+        return self.length
+
+    def __getitem__(self, index: int) -> tuple[torch.Tensor, ...]:
+        if index in self._memory:
+            return self._memory[index]
+        sample = self.transform(self.view[index])
+        if self.cache:
+            self._memory[index] = sample
+        return sample
+
+
+def _loader(samples: _Samples, batches: list[list[int]], workers: int) -> DataLoader[Any]:
+    return DataLoader(samples, batch_sampler=batches, num_workers=workers)
+
+
+def _dataset_record(dataset: DemoDataset[Any]) -> dict[str, Any]:
+    return {
+        "kind": dataset.kind,
+        "schema_version": SCHEMA_VERSION,
+        "checksum": dataset.checksum,
+        "path": str(dataset.path),
+    }
+
+
+# --------------------------------------------------------------------------- outputs
+
+
+def _write_text_atomic(path: Path, text: str) -> None:
+    temporary = path.parent / f".{path.name}.tmp-{os.getpid()}"
+    temporary.write_text(text)
+    os.replace(temporary, path)
+
+
+def write_metrics_csv(history: Sequence[dict[str, float]], path: Path) -> None:
+    """Write the per-epoch metrics as CSV (one row per epoch), atomically."""
+    names: list[str] = []
+    for row in history:
+        names.extend(k for k in row if k not in names)
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=names)
+    writer.writeheader()
+    writer.writerows(history)
+    _write_text_atomic(path, buffer.getvalue())
+
+
+def plot_curves(history: Sequence[dict[str, float]], path: Path, planner: str) -> None:
+    """Training and test curves as paper 1, Fig. 6: loss (left, blue) and error (right, orange).
+
+    Train curves are solid, test curves dashed. The GMM's error is the MAE [cm] with the
+    mean-trajectory baseline dotted; the D-DMP's the soft-argmax error [px].
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib import pyplot as plt
+
+    epochs = [row["epoch"] for row in history]
+    figure, left = plt.subplots(figsize=(7, 4))
+    right = left.twinx()
+    left.plot(epochs, [r["train_loss"] for r in history], "-", color="tab:blue", label="train loss")
+    left.plot(epochs, [r["test_loss"] for r in history], "--", color="tab:blue", label="test loss")
+    if planner == "gmm":
+        right.plot(
+            epochs, [100 * r["train_mae_m"] for r in history], "-", color="tab:orange", label="train MAE"
+        )
+        right.plot(
+            epochs, [100 * r["test_mae_m"] for r in history], "--", color="tab:orange", label="test MAE"
+        )
+        right.plot(
+            epochs, [100 * r["test_mae_mean_m"] for r in history], ":", color="tab:orange", label="mean path"
+        )
+        right.set_ylabel("MAE [cm]", color="tab:orange")
+        left.set_yscale("symlog")
+    else:
+        right.plot(
+            epochs, [r["test_position_error_px"] for r in history], "--", color="tab:orange", label="test px"
+        )
+        right.set_ylabel("soft-argmax error [px]", color="tab:orange")
+        left.set_yscale("log")
+    left.set_xlabel("epoch")
+    left.set_ylabel("loss", color="tab:blue")
+    lines = left.get_legend_handles_labels()[0] + right.get_legend_handles_labels()[0]
+    labels = left.get_legend_handles_labels()[1] + right.get_legend_handles_labels()[1]
+    left.legend(lines, labels, loc="upper right", fontsize=8)
+    left.set_title(f"{planner} planner: training (solid) and test (dashed)")
+    figure.tight_layout()
+    temporary = path.parent / f".{path.stem}.tmp-{os.getpid()}.png"
+    figure.savefig(temporary, dpi=100)
+    plt.close(figure)
+    os.replace(temporary, path)
+
+
+# --------------------------------------------------------------------------- the two planners
+
+
+class _Task(abc.ABC):
+    """What differs between the planners: data, network, optimised parameters, one step."""
+
+    planner: Planner[Any]
+    planner_config: GmmPlannerConfig | DdmpPlannerConfig
+    train_samples: _Samples
+    test_samples: _Samples
+
+    def parameters(self, stage: int) -> list[nn.Parameter]:
+        """The parameters that stage ``stage`` optimises (all by default)."""
+        return list(self.planner.network.parameters())
+
+    def samples_for(self, stage: int) -> _Samples:
+        """The training samples of stage ``stage``."""
+        return self.train_samples
+
+    @abc.abstractmethod
+    def set_epoch(self, epoch: int) -> None:
+        """Key the augmentation on ``epoch``."""
+
+    @abc.abstractmethod
+    def learning_rate(self, stage: int, epoch_in_stage: int) -> float:
+        """Adam's learning rate in an epoch of a stage."""
+
+    @abc.abstractmethod
+    def step(
+        self, model: nn.Module, batch: tuple[torch.Tensor, ...], stage: int
+    ) -> tuple[torch.Tensor, list[float]]:
+        """(sum of the per-sample losses, metric sums in the order of :meth:`metric_names`)."""
+
+    @abc.abstractmethod
+    def metric_names(self) -> tuple[str, ...]:
+        """Names of the metrics that :meth:`step` sums."""
+
+    def fixed_metrics(self) -> dict[str, float]:
+        """Metrics that do not change over the run (baselines)."""
+        return {}
+
+
+class _GmmTask(_Task):
+    def __init__(self, config: TrainConfig, dataset: DemoDataset[WipeDemo], fresh: bool) -> None:
+        self.config = config
+        planner_config = config.planner_config()
+        if not isinstance(planner_config, GmmPlannerConfig):
+            raise TypeError("a GMM training needs a GmmPlannerConfig")
+        torch.manual_seed(config.seed)
+        network = GmmNetwork(planner_config)
+        self.planner_config = planner_config
+        self.planner = GmmPlanner(planner_config, network)
+        augmenter = (
+            WipeAugmenter(WipeAugmentationConfig(factor=config.augment_factor, seed=config.seed))
+            if config.augment_factor > 1
+            else None
+        )
+        self.train_view = WipeTorchDataset(dataset, "train", augmenter=augmenter)
+        test_view = WipeTorchDataset(dataset, "test")
+
+        def transform(sample: Any) -> tuple[torch.Tensor, ...]:
+            return network.prepare(sample.image[None])[0], sample.trajectory
+
+        self.train_samples = _Samples(self.train_view, transform, len(self.train_view), augmenter is None)
+        self.test_samples = _Samples(test_view, transform, len(test_view), True)
+        train_paths = np.stack(
+            [dataset.read_fields(int(i), ("trajectory",))["trajectory"] for i in dataset.split("train")]
+        )
+        test_paths = np.stack(
+            [dataset.read_fields(int(i), ("trajectory",))["trajectory"] for i in dataset.split("test")]
+        )
+        if fresh:
+            network.init_output_bias(train_paths, seed=config.seed)
+        self.baseline_mae = float(np.abs(test_paths - train_paths.mean(axis=0)).mean())
+
+    def learning_rate(self, stage: int, epoch_in_stage: int) -> float:
+        return self.config.learning_rate
+
+    def set_epoch(self, epoch: int) -> None:
+        self.train_view.set_epoch(epoch)
+
+    def step(
+        self, model: nn.Module, batch: tuple[torch.Tensor, ...], stage: int
+    ) -> tuple[torch.Tensor, list[float]]:
+        images, targets = batch
+        with torch.autocast(images.device.type, dtype=torch.bfloat16, enabled=self.config.bf16):
+            outputs = model(images)
+        network = self.planner.network
+        if not isinstance(network, GmmNetwork):
+            raise TypeError("expected a GmmNetwork")
+        result = network.regress(outputs.float())
+        loss = trajectory_loss(targets, result.means, result.covariances, self.config.gamma).total
+        absolute = (result.means.detach() - targets).abs().mean(dim=(1, 2))
+        return loss.sum(), [float(absolute.sum())]
+
+    def metric_names(self) -> tuple[str, ...]:
+        return ("mae_m",)
+
+    def fixed_metrics(self) -> dict[str, float]:
+        return {"test_mae_mean_m": self.baseline_mae}
+
+
+class _DdmpTask(_Task):
+    def __init__(
+        self,
+        config: TrainConfig,
+        dataset: DemoDataset[SweepDemo],
+        fresh: bool,
+        stage1_augmenter: SweepAugmenterLike | None,
+    ) -> None:
+        self.config = config
+        planner_config = config.planner_config()
+        if not isinstance(planner_config, DdmpPlannerConfig):
+            raise TypeError("a D-DMP training needs a DdmpPlannerConfig")
+        torch.manual_seed(config.seed)
+        network = DdmpNetwork(planner_config)
+        self.planner_config = planner_config
+        self.planner = DdmpPlanner(planner_config, network)
+
+        def transform(sample: Any) -> tuple[torch.Tensor, ...]:
+            return sample.image, sample.clock, sample.forcing_terms, sample.object_px
+
+        train_view = SweepTorchDataset(dataset, "train")
+        test_view = SweepTorchDataset(dataset, "test")
+        self.train_samples = _Samples(train_view, transform, len(train_view), True)
+        self.test_samples = _Samples(test_view, transform, len(test_view), True)
+        self.stage1_view = (
+            SweepTorchDataset(dataset, "train", augmenter=stage1_augmenter) if stage1_augmenter else None
+        )
+        self.stage1_samples = (
+            _Samples(self.stage1_view, transform, len(self.stage1_view), False) if self.stage1_view else None
+        )
+        if fresh:
+            forcing = np.stack(
+                [
+                    dataset.read_fields(int(i), ("forcing_terms",))["forcing_terms"]
+                    for i in dataset.split("train")
+                ]
+            )
+            network.set_forcing_statistics(forcing)
+
+    def samples_for(self, stage: int) -> _Samples:
+        if stage == 0 and self.stage1_samples is not None:
+            return self.stage1_samples
+        return self.train_samples
+
+    def set_epoch(self, epoch: int) -> None:
+        if self.stage1_view is not None:
+            self.stage1_view.set_epoch(epoch)
+
+    def parameters(self, stage: int) -> list[nn.Parameter]:
+        network = self.planner.network
+        if not isinstance(network, DdmpNetwork):
+            raise TypeError("expected a DdmpNetwork")
+        chosen = (network.convs, network.fc, network)[stage]
+        return list(chosen.parameters())
+
+    def learning_rate(self, stage: int, epoch_in_stage: int) -> float:
+        return DDMP_SCHEDULES[stage].rate(epoch_in_stage)
+
+    def step(
+        self, model: nn.Module, batch: tuple[torch.Tensor, ...], stage: int
+    ) -> tuple[torch.Tensor, list[float]]:
+        images, clock, forcing, object_px = batch
+        network = self.planner.network
+        if not isinstance(network, DdmpNetwork):
+            raise TypeError("expected a DdmpNetwork")
+        target_position = px_to_position(object_px)
+        # stage 2 (index 1): the fully connected layers alone, fed the marker position
+        predicted, position = model(images, clock, target_position if stage == 1 else None)
+        position_error = (position.detach() - target_position).abs() * 100.0  # [px] on 200 x 200
+        if stage == 1:  # the convolutions did not run: no soft-argmax error to report
+            position_error = torch.full_like(position_error, math.nan)
+        pixel_error = float(position_error.norm(dim=-1).sum())
+        forcing_error = (network.normalised_forcing(predicted) - network.normalised_forcing(forcing)).square()
+        forcing_mse = forcing_error.mean(dim=(1, 2))
+        if stage == 0:
+            loss = (position - target_position).square().mean(dim=-1)
+        else:
+            loss = forcing_mse
+        return loss.sum(), [
+            pixel_error,
+            float(position_error[:, 1].sum()),
+            float(position_error[:, 0].sum()),
+            float(forcing_mse.detach().sum()),
+        ]
+
+    def metric_names(self) -> tuple[str, ...]:
+        return ("position_error_px", "position_error_col_px", "position_error_row_px", "forcing_nmse")
+
+
+# --------------------------------------------------------------------------- the loop
+
+
+def _stage_of(stages: Sequence[int], epoch: int) -> tuple[int, int]:
+    """(stage, epoch within the stage) of a global epoch index."""
+    start = 0
+    for stage, count in enumerate(stages):
+        if epoch < start + count:
+            return stage, epoch - start
+        start += count
+    return len(stages) - 1, epoch - (start - stages[-1])
+
+
+def _check_resumable(
+    payload: dict[str, Any], config: TrainConfig, record: dict[str, Any], path: Path
+) -> None:
+    problems = []
+    if payload.get("planner") != config.planner:
+        problems.append(f"planner {payload.get('planner')!r} != {config.planner!r}")
+    elif payload.get("planner_config") != config.planner_config().to_json():
+        problems.append(
+            f"architecture {payload.get('planner_config')} != {config.planner_config().to_json()}"
+        )
+    try:
+        saved = json.loads(payload["train_config"])
+    except (KeyError, TypeError, json.JSONDecodeError):
+        saved = {}
+    mine = asdict(config)
+    free = set(RUNTIME_FIELDS) | ({"epochs"} if config.planner == "gmm" else set())
+    for name in (f.name for f in fields(TrainConfig)):
+        if name in free:
+            continue
+        theirs = saved.get(name)
+        ours = list(mine[name]) if isinstance(mine[name], tuple) else mine[name]
+        if theirs != ours:
+            problems.append(f"{name} {theirs!r} != {ours!r}")
+    stored = payload.get("dataset", {})
+    for key in ("kind", "schema_version", "checksum"):
+        if stored.get(key) != record[key]:
+            problems.append(f"data set {key} {stored.get(key)!r} != {record[key]!r}")
+    if problems:
+        raise CheckpointMismatchError(
+            f"{path}: refusing to resume, the checkpoint was made with another config or data set: "
+            + "; ".join(problems)
+            + ". Resume with the original settings and data, or train afresh into another --out folder."
+        )
+
+
+def train(
+    config: TrainConfig,
+    data: str | os.PathLike[str],
+    out: str | os.PathLike[str],
+    *,
+    resume: bool = False,
+    stage1_augmenter: SweepAugmenterLike | None = None,
+    progress: bool = True,
+) -> TrainResult:
+    """Train a planner; see the module docstring for what is written and how resume works.
+
+    Args:
+        config: the run settings.
+        data: a wipe set (GMM) or sweep set (D-DMP) of ``tableclean generate``, finalised.
+        out: the output folder (created).
+        resume: continue from ``out/checkpoint.pt`` if it exists.
+        stage1_augmenter: D-DMP only: the augmenter of stage 1 (paper 2's inserted objects).
+        progress: show a tqdm progress bar (rank 0).
+
+    Returns:
+        TrainResult with the trained planner, the history and the checkpoint path.
+
+    Raises:
+        DatasetError: a missing or corrupt set, or one of the other kind.
+        CheckpointError: a checkpoint in ``out`` without ``resume``, or an unreadable one.
+        CheckpointMismatchError: a checkpoint of another config or data set.
+    """
+    ranks = _start_distributed(config)
+    folder = Path(out)
+    folder.mkdir(parents=True, exist_ok=True)
+    checkpoint_path = folder / CHECKPOINT_NAME
+    dataset: DemoDataset[Any] = DemoDataset(data, WipeDemo if config.planner == "gmm" else SweepDemo)
+    record = _dataset_record(dataset)
+
+    payload: dict[str, Any] | None = None
+    if checkpoint_path.exists():
+        if not resume:
+            raise CheckpointError(
+                f"{checkpoint_path}: exists; pass --resume to continue it, or choose another --out folder."
+            )
+        payload = read_checkpoint(checkpoint_path)
+        _check_resumable(payload, config, record, checkpoint_path)
+    task: _GmmTask | _DdmpTask = (
+        _GmmTask(config, dataset, payload is None)
+        if config.planner == "gmm"
+        else _DdmpTask(config, dataset, payload is None, stage1_augmenter)
+    )
+    network = task.planner.network
+    history: list[dict[str, float]] = []
+    start_epoch = 0
+    if payload is not None:
+        network.load_state_dict(payload["model"])
+        history = [dict(row) for row in payload["history"]]
+        start_epoch = int(payload["epoch"])
+        torch.set_rng_state(payload["rng"]["torch"])
+    network.to(ranks.device)
+    model: nn.Module = network
+    if ranks.world > 1:
+        # The D-DMP stages leave the convolutions or the fully connected layers out of the loss.
+        model = nn.parallel.DistributedDataParallel(
+            network,
+            device_ids=[ranks.device.index] if ranks.device.type == "cuda" else None,
+            find_unused_parameters=config.planner == "ddmp",
+        )
+
+    stages = config.stages
+    total = config.total_epochs
+    optimiser: torch.optim.Adam | None = None
+    optimiser_stage = -1
+    bar = tqdm(
+        total=total,
+        initial=start_epoch,
+        desc=f"train {config.planner}",
+        unit="epoch",
+        disable=not (progress and ranks.main),
+        file=sys.stderr,
+    )
+    names = task.metric_names()
+    for epoch in range(start_epoch, total):
+        started = time.perf_counter()
+        stage, epoch_in_stage = _stage_of(stages, epoch)
+        if stage != optimiser_stage:
+            # Adam with paper 2's beta (0.9, 0.999) and eps 1e-8, torch's defaults.
+            optimiser = torch.optim.Adam(task.parameters(stage), lr=1e-3, betas=(0.9, 0.999), eps=1e-8)
+            if payload is not None and epoch == start_epoch and payload.get("stage") == stage:
+                optimiser.load_state_dict(payload["optimiser"])
+            optimiser_stage = stage
+        if optimiser is None:
+            raise RuntimeError("no optimiser")
+        rate = task.learning_rate(stage, epoch_in_stage)
+        for group in optimiser.param_groups:
+            group["lr"] = rate
+        torch.manual_seed(config.seed * 1_000_003 + epoch * 1009 + ranks.rank)
+        task.set_epoch(epoch)
+        samples = task.samples_for(stage)
+        batches = epoch_batches(
+            len(samples), config.global_batch, config.seed, epoch, ranks.rank, ranks.world
+        )
+        global_sizes = [
+            len(b) for b in epoch_batches(len(samples), config.global_batch, config.seed, epoch, 0, 1)
+        ][: len(batches)]
+        network.train()
+        sums = [0.0] * (2 + len(names))
+        for batch, global_size in zip(
+            _loader(samples, batches, config.num_workers), global_sizes, strict=True
+        ):
+            batch = tuple(t.to(ranks.device) for t in batch)
+            loss_sum, metrics = task.step(model, batch, stage)
+            optimiser.zero_grad(set_to_none=True)
+            (loss_sum * (ranks.world / global_size)).backward()
+            optimiser.step()
+            sums = [
+                a + b
+                for a, b in zip(
+                    sums, [float(loss_sum.detach()), float(batch[0].shape[0]), *metrics], strict=True
+                )
+            ]
+        network.eval()
+        test_sums = [0.0] * (2 + len(names))
+        test_indices = list(range(len(task.test_samples)))[ranks.rank :: ranks.world]
+        with torch.no_grad():
+            chunks = [
+                test_indices[i : i + config.global_batch]
+                for i in range(0, len(test_indices), config.global_batch)
+            ]
+            for batch in _loader(task.test_samples, chunks, config.num_workers):
+                batch = tuple(t.to(ranks.device) for t in batch)
+                loss_sum, metrics = task.step(network, batch, stage)
+                test_sums = [
+                    a + b
+                    for a, b in zip(
+                        test_sums, [float(loss_sum), float(batch[0].shape[0]), *metrics], strict=True
+                    )
+                ]
+        train_total, test_total = ranks.all_sum(sums), ranks.all_sum(test_sums)
+        row: dict[str, float] = {"epoch": epoch + 1, "stage": stage + 1, "lr": rate}
+        row["train_loss"] = train_total[0] / max(train_total[1], 1.0)
+        row["test_loss"] = test_total[0] / max(test_total[1], 1.0)
+        for k, name in enumerate(names):
+            row[f"train_{name}"] = train_total[2 + k] / max(train_total[1], 1.0)
+            row[f"test_{name}"] = test_total[2 + k] / max(test_total[1], 1.0)
+        row.update(task.fixed_metrics())
+        row["seconds"] = time.perf_counter() - started
+        history.append(row)
+        if ranks.main:
+            write_checkpoint(
+                checkpoint_path,
+                {
+                    "planner": config.planner,
+                    "planner_config": task.planner_config.to_json(),
+                    "train_config": config.to_json(),
+                    "dataset": record,
+                    "epoch": epoch + 1,
+                    "stage": stage,
+                    "model": {k: v.detach().cpu() for k, v in network.state_dict().items()},
+                    "optimiser": optimiser.state_dict(),
+                    "rng": {"torch": torch.get_rng_state()},
+                    "history": history,
+                },
+            )
+            write_metrics_csv(history, folder / METRICS_NAME)
+            if (epoch + 1) % config.plot_every == 0 or epoch + 1 == total:
+                plot_curves(history, folder / CURVES_NAME, config.planner)
+        ranks.barrier()
+        postfix = {"test_loss": f"{row['test_loss']:.4g}"}
+        if config.planner == "ddmp":
+            postfix["stage"] = DDMP_STAGE_NAMES[stage]
+        bar.set_postfix(postfix)
+        bar.update(1)
+    bar.close()
+    if ranks.main and history and not (folder / CURVES_NAME).exists():
+        plot_curves(history, folder / CURVES_NAME, config.planner)
+    network.to("cpu").eval()
+    return TrainResult(task.planner, history, checkpoint_path)
+
+
+# --------------------------------------------------------------------------- command line
+
+
+def add_train_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the options of ``tableclean train`` to ``parser``."""
+    parser.add_argument("--planner", choices=PLANNERS, default="gmm", help="gmm (paper 1) or ddmp (paper 2)")
+    parser.add_argument("--data", required=True, help="HDF5 set of `tableclean generate` (wipe or sweep)")
+    parser.add_argument("--out", required=True, help="output folder: checkpoint.pt, metrics.csv, curves.png")
+    parser.add_argument("--arch", choices=("small", "alexnet"), default="small", help="GMM network")
+    parser.add_argument("--epochs", type=int, default=10, help="epochs (D-DMP: per stage) (default 10)")
+    parser.add_argument("--stage-epochs", type=int, nargs=3, help="D-DMP epochs of stages 1, 2, 3")
+    parser.add_argument("--batch-size", type=int, help="global batch (default 200 GMM, 100 D-DMP)")
+    parser.add_argument("--lr", type=float, default=1e-3, help="GMM Adam learning rate (default 1e-3)")
+    parser.add_argument("--gamma", type=float, default=GAMMA_PAPER, help="paper-1 loss gamma (default 100)")
+    parser.add_argument("--dropout", type=float, help="GMM dropout (default 0.5 alexnet, 0 small)")
+    parser.add_argument("--augment", type=int, default=1, help="GMM augmentation factor (paper 1: 21)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of everything random (default 0)")
+    parser.add_argument("--device", choices=("cpu", "cuda", "auto"), default="cpu", help="default cpu")
+    parser.add_argument("--threads", type=int, help="torch CPU threads (default: all, shared by local ranks)")
+    parser.add_argument("--bf16", action="store_true", help="bf16 autocast of the GMM network on the CPU")
+    parser.add_argument("--workers", type=int, default=0, help="DataLoader worker processes (default 0)")
+    parser.add_argument("--plot-every", type=int, default=10, help="write curves.png every N epochs")
+    parser.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.pt")
+    parser.add_argument("--no-progress", action="store_true", help="no tqdm progress bar")
+
+
+def config_from_args(args: argparse.Namespace) -> TrainConfig:
+    """The TrainConfig of parsed ``tableclean train`` options."""
+    return TrainConfig(
+        planner=args.planner,
+        arch=args.arch,
+        epochs=args.epochs,
+        stage_epochs=tuple(args.stage_epochs) if args.stage_epochs else None,
+        batch_size=args.batch_size,
+        learning_rate=args.lr,
+        gamma=args.gamma,
+        dropout=args.dropout,
+        augment_factor=args.augment,
+        seed=args.seed,
+        device=args.device,
+        threads=args.threads,
+        bf16=args.bf16,
+        num_workers=args.workers,
+        plot_every=args.plot_every,
+    )
+
+
+def run_from_args(args: argparse.Namespace) -> int:
+    """Run ``tableclean train`` from parsed options; prints a summary (rank 0). Returns 0."""
+    config = config_from_args(args)
+    result = train(config, args.data, args.out, resume=args.resume, progress=not args.no_progress)
+    rank = int(os.environ.get("RANK", "0"))
+    if rank == 0 and result.history:
+        last = result.history[-1]
+        shown = {k: round(v, 6) if isinstance(v, float) else v for k, v in last.items()}
+        print(f"trained {config.planner} for {int(last['epoch'])} epochs: {json.dumps(shown)}")
+        print(f"wrote {result.checkpoint}")
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m tableclean.learning.train``, also under torchrun; returns the exit status."""
+    parser = argparse.ArgumentParser(
+        prog="python -m tableclean.learning.train", description="Train a tableclean planner."
+    )
+    add_train_arguments(parser)
+    args = parser.parse_args(argv)
+    try:
+        return run_from_args(args)
+    except TableCleanError as exc:
+        print(f"train: error: {exc}", file=sys.stderr)
+        return 2
+    finally:
+        if dist.is_initialized():
+            dist.destroy_process_group()
+
+
+if __name__ == "__main__":
+    sys.exit(main())

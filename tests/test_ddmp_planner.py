@@ -1,0 +1,135 @@
+"""The Deep-DMP planner of paper 2: soft-argmax, one conv pass per image, DMP rollout, goal and tau."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from tableclean.learning.ddmp_planner import (
+    DdmpNetwork,
+    DdmpPlanner,
+    DdmpPlannerConfig,
+    position_to_px,
+    px_to_position,
+    spatial_soft_argmax,
+)
+from tableclean.learning.dmp import rollout
+from tableclean.learning.planner import DdmpOutputs, PlanOptions
+
+SIZE = 200
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(0, SIZE - 1), st.integers(0, SIZE - 1))
+def test_soft_argmax_finds_a_one_hot_peak(row: int, col: int) -> None:
+    feature = torch.zeros(1, SIZE, SIZE, dtype=torch.float64)
+    feature[0, row, col] = 50.0  # a logit far above the rest: softmax puts ~all mass there
+    position = spatial_soft_argmax(feature)
+    np.testing.assert_allclose(position.numpy(), [[(row - 100) / 100, (col - 100) / 100]], atol=0.5 / 100)
+    np.testing.assert_allclose(position_to_px(position).numpy(), [[col, row]], atol=0.5)
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.floats(30.0, 170.0), st.floats(30.0, 170.0), st.floats(1.0, 6.0))
+def test_soft_argmax_finds_the_centre_of_a_gaussian_map_to_half_a_pixel(
+    row: float, col: float, sigma: float
+) -> None:
+    rows, cols = np.meshgrid(np.arange(SIZE), np.arange(SIZE), indexing="ij")
+    log_gaussian = -((rows - row) ** 2 + (cols - col) ** 2) / (2 * sigma**2)
+    position = spatial_soft_argmax(torch.as_tensor(log_gaussian)[None])
+    np.testing.assert_allclose(position_to_px(position).numpy()[0], [col, row], atol=0.5)
+    back = px_to_position(position_to_px(position))
+    torch.testing.assert_close(back, position)
+
+
+def test_network_runs_the_convolutions_once_per_image_for_all_480_clock_samples() -> None:
+    torch.manual_seed(0)
+    network = DdmpNetwork(DdmpPlannerConfig())
+    assert [m.out_channels for m in network.convs if isinstance(m, torch.nn.Conv2d)] == [8, 8, 32]
+    calls: list[tuple[int, ...]] = []
+    network.convs[0].register_forward_hook(lambda module, args, out: calls.append(tuple(out.shape)))
+    images = torch.rand(2, 3, SIZE, SIZE)
+    clock = torch.as_tensor(np.exp(-4.6 * np.linspace(0, 1, 480)), dtype=torch.float32)
+    forcing, position = network(images, clock)
+    assert calls == [(2, 8, SIZE, SIZE)]  # full resolution, one pass for the 2 x 480 samples
+    assert forcing.shape == (2, 480, 3) and position.shape == (2, 2)
+    assert bool((position >= -1).all()) and bool((position < 1).all())
+    target = torch.zeros_like(forcing)
+    loss = torch.nn.functional.mse_loss(network.normalised_forcing(forcing), target)
+    assert torch.isfinite(loss)
+    loss.backward()
+    first = network.convs[0]
+    assert isinstance(first, torch.nn.Conv2d) and first.weight.grad is not None
+    assert float(first.weight.grad.abs().sum()) > 0
+
+
+def test_given_position_skips_the_convolutions() -> None:
+    network = DdmpNetwork(DdmpPlannerConfig())
+    calls: list[int] = []
+    network.convs[0].register_forward_hook(lambda module, args, out: calls.append(1))
+    position = torch.tensor([[0.1, -0.2]])
+    forcing, used = network(torch.zeros(1, 3, SIZE, SIZE), torch.linspace(1, 0.01, 480), position)
+    assert calls == [] and forcing.shape == (1, 480, 3) and torch.equal(used, position)
+
+
+@pytest.fixture(scope="module")
+def planner() -> DdmpPlanner:
+    torch.manual_seed(3)
+    planner = DdmpPlanner(DdmpPlannerConfig(start=(0.1, -0.2, 0.0), goal=(0.4, 0.1, 0.5)))
+    with torch.no_grad():  # forcing terms of a few cm, so the motion is not a plain spring
+        planner.network.forcing_std.fill_(0.05)
+    planner.network.eval()
+    return planner
+
+
+def image(seed: int) -> np.ndarray:
+    return np.random.default_rng(seed).integers(0, 256, (SIZE, SIZE, 3), dtype=np.uint8)
+
+
+def test_plan_rolls_out_the_predicted_forcing_terms_as_a_plain_dmp(planner: DdmpPlanner) -> None:
+    plan = planner.plan(image(0))
+    raw = plan.raw
+    assert isinstance(raw, DdmpOutputs) and plan.covariance is None
+    assert plan.trajectory.shape == (480, 3) and raw.forcing_terms.shape == (480, 3)
+    assert raw.position.shape == (2,) and raw.position_px.shape == (2,)
+    cfg = planner.config
+    reference = rollout(raw.forcing_terms, cfg.start, cfg.goal, cfg.tau, cfg.tau / 479, cfg.dmp)
+    np.testing.assert_allclose(plan.trajectory, reference.x, atol=1e-12)
+    np.testing.assert_allclose(raw.clock, reference.s, atol=1e-12)
+    np.testing.assert_allclose(plan.trajectory[0], cfg.start)
+    assert np.abs(raw.forcing_terms).max() > 1e-3
+
+
+def test_goal_change_and_temporal_scaling_work_as_for_a_plain_dmp(planner: DdmpPlanner) -> None:
+    base = planner.plan(image(1))
+    goal = np.array([0.2, 0.3, -0.4])
+    moved = planner.plan(image(1), PlanOptions(goal=goal))
+    cfg = planner.config
+    reference = rollout(moved.raw.forcing_terms, cfg.start, goal, cfg.tau, cfg.tau / 479, cfg.dmp)
+    np.testing.assert_allclose(moved.trajectory, reference.x, atol=1e-12)
+    np.testing.assert_allclose(moved.raw.forcing_terms, base.raw.forcing_terms)  # the image sets F
+    # by t = tau the DMP has closed all but a few % of the way to whichever goal it has (eq. 2)
+    for plan, end in ((moved, goal), (base, np.array(cfg.goal))):
+        assert np.abs(plan.trajectory[-1] - end).max() < 0.05 * np.abs(end - np.array(cfg.start)).max()
+    slow = planner.plan(image(1), PlanOptions(tau=2.5))
+    # tau stretches time only: the same path at the same clock samples, 2.5 times slower
+    np.testing.assert_allclose(slow.trajectory, base.trajectory, atol=1e-9)
+    np.testing.assert_allclose(slow.times, 2.5 * base.times)
+    with pytest.raises(Exception, match="tau"):
+        planner.plan(image(1), PlanOptions(tau=-1.0))
+    with pytest.raises(Exception, match="goal"):
+        planner.plan(image(1), PlanOptions(goal=[1.0, 2.0]))
+
+
+def test_plan_many_batches_the_torch_rollout_and_agrees_with_plan(planner: DdmpPlanner) -> None:
+    images = np.stack([image(i) for i in range(10)])  # above 8: the batched torch rollout
+    starts = np.random.default_rng(0).uniform(-0.2, 0.2, (10, 3))
+    many = planner.plan_many(images, PlanOptions(start=starts))
+    assert many.trajectory.shape == (10, 480, 3) and many.raw.forcing_terms.shape == (10, 480, 3)
+    for i in (0, 9):
+        one = planner.plan(images[i], PlanOptions(start=starts[i]))
+        np.testing.assert_allclose(many.trajectory[i], one.trajectory, atol=1e-9)
+        np.testing.assert_allclose(many.raw.position[i], one.raw.position, atol=1e-6)

@@ -1,0 +1,78 @@
+"""``tableclean generate``: wipe and sweep data sets from the command line, resumable, with clear errors."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from tableclean.cli import main
+from tableclean.learning.demo_dataset import DemoDataset, SweepDemo, WipeDemo
+
+
+def test_generate_wipe_writes_a_checked_set_with_both_tasks_and_a_split(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "w.h5"
+    args = ["generate", "--task", "wipe", "--count", "4", "--out", str(out), "--workers", "1"]
+    assert main([*args, "--seed", "3", "--no-progress", "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["count"] == 4 and report["resumed_from"] == 0
+    assert (report["train"], report["test"]) == (3, 1)
+    with DemoDataset(out, WipeDemo) as dataset:
+        assert [d.task for d in dataset] == ["wipe-marker", "wipe-lentils"] * 2
+        assert dataset.seed == 3 and dataset.settings["table_height"] == -0.01
+    # run again: nothing left to make, the file is unchanged
+    assert main([*args, "--seed", "3", "--no-progress", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["resumed_from"] == 4
+    # asking for fewer demos than the file holds is a clear error
+    assert main([*args[:4], "2", *args[5:], "--seed", "3", "--no-progress"]) == 2
+    assert "already holds 4 demos" in capsys.readouterr().err
+
+
+def test_generate_lentils_at_another_height_with_the_left_arm(tmp_path: Path) -> None:
+    out = tmp_path / "l.h5"
+    options = ["--task", "wipe-lentils", "--count", "2", "--arm", "left", "--table-height", "-0.05"]
+    run = subprocess.run(
+        [sys.executable, "-m", "tableclean", "generate", *options, "--out", str(out), "--workers", "1"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert run.returncode == 0, run.stderr
+    assert f"wrote 2 wipe-lentils demos to {out}" in run.stdout
+    assert "wipe-lentils demos:" in run.stderr  # the progress bar
+    with DemoDataset(out, WipeDemo) as dataset:
+        assert {(d.task, d.arm) for d in dataset} == {("wipe-lentils", "left")}
+        assert all((d.trajectory[:, 1] < 0.01).all() for d in dataset)  # the left arm's half
+
+
+def test_generate_sweep_writes_a_sweep_set(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "s.h5"
+    assert main(["generate", "--task", "sweep", "--count", "2", "--out", str(out), "--no-progress"]) == 0
+    assert "wrote 2 sweep demos" in capsys.readouterr().out
+    with DemoDataset(out, SweepDemo) as dataset:
+        assert len(dataset) == 2 and dataset[0].image.shape == (200, 200, 3)
+
+
+@pytest.mark.parametrize(
+    "args",
+    [["--task", "mop"], ["--count", "0"], ["--workers", "0"], ["--arm", "middle"], ["--seed", "-1"]],
+)
+def test_bad_generate_options_are_rejected_by_the_parser(args: list[str], tmp_path: Path) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main(["generate", "--out", str(tmp_path / "x.h5"), *args])
+    assert exc.value.code == 2
+    assert not (tmp_path / "x.h5").exists()
+
+
+def test_an_unreachable_table_height_is_a_clear_error(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "x.h5"
+    assert main(["generate", "--count", "2", "--table-height", "0.4", "--out", str(out)]) == 2
+    assert "table_height must be in" in capsys.readouterr().err
+    assert not out.exists()

@@ -1,0 +1,106 @@
+"""The GMM planner of paper 1: both architectures, the EM-initialised head, GMR outputs."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from tableclean.errors import LearningInputError
+from tableclean.learning.gmm_planner import GmmNetwork, GmmPlanner, GmmPlannerConfig, parameter_count
+from tableclean.learning.trajectory_loss import trajectory_loss
+
+
+def paths(count: int, seed: int = 0) -> np.ndarray:
+    """(count, 200, 2) strokes [m]: a sine in x and a line in y, at random table spots."""
+    rng = np.random.default_rng(seed)
+    t = np.linspace(0.0, 1.0, 200)
+    centres = rng.uniform([-0.4, -0.1], [-0.25, 0.1], (count, 2))
+    shape = np.stack([0.03 * np.sin(2 * np.pi * t), 0.1 * (t - 0.5)], axis=1)
+    return centres[:, None, :] + shape[None]
+
+
+@pytest.mark.parametrize(("arch", "count"), [("small", 685_213), ("alexnet", 59_281_261)])
+def test_both_archs_map_images_to_45_outputs_with_a_finite_loss(arch: str, count: int) -> None:
+    torch.manual_seed(0)
+    network = GmmNetwork(GmmPlannerConfig(arch=arch))  # type: ignore[arg-type]
+    assert parameter_count(network) == count
+    network.init_output_bias(paths(8))
+    images = torch.rand(2, 3, 240, 320)
+    prepared = network.prepare(images)
+    assert prepared.shape == (2, *network.input_shape)
+    assert float(prepared.min()) >= -1.0 and float(prepared.max()) <= 1.0
+    outputs = network(prepared)
+    assert outputs.shape == (2, 45) and outputs.dtype == torch.float32
+    result = network.regress(outputs)
+    assert result.means.shape == (2, 200, 2) and result.covariances.shape == (2, 200, 2, 2)
+    loss = trajectory_loss(torch.as_tensor(paths(2, 1), dtype=torch.float32), *result).total.mean()
+    assert torch.isfinite(loss)
+    loss.backward()
+    grads = [p.grad for p in network.parameters()]
+    assert all(g is not None and bool(torch.isfinite(g).all()) for g in grads)
+    first = network.features[0]
+    assert isinstance(first, torch.nn.Conv2d) and first.weight.grad is not None
+    assert float(first.weight.grad.abs().sum()) > 0.0
+
+
+def test_dropout_follows_the_paper_for_alexnet_only() -> None:
+    assert GmmPlannerConfig(arch="alexnet").dropout_p == 0.5
+    assert GmmPlannerConfig().dropout_p == 0.0
+    assert GmmPlannerConfig(dropout=0.2).dropout_p == 0.2
+    with pytest.raises(LearningInputError, match="arch"):
+        GmmPlannerConfig(arch="resnet")  # type: ignore[arg-type]
+    with pytest.raises(LearningInputError, match="dropout"):
+        GmmPlannerConfig(dropout=1.5)
+
+
+def test_em_bias_makes_the_untrained_planner_plan_the_mean_motion() -> None:
+    torch.manual_seed(1)
+    training = paths(30)
+    planner = GmmPlanner(GmmPlannerConfig(output_weight_std=0.0))
+    bias = planner.network.init_output_bias(training, seed=0)
+    assert bias.shape == (45,)
+    means = bias[:15].reshape(5, 3)
+    assert np.all(np.diff(means[:, 0]) > 0)  # components in time order
+    image = np.random.default_rng(0).integers(0, 256, (240, 320, 3), dtype=np.uint8)
+    planner.network.eval()
+    plan = planner.plan(image)
+    mean_path = training.mean(axis=0)
+    # 5 Gaussians over a spread-out cloud smooth the sine: 4.5 mm from the mean path on average,
+    # a tenth of the demos' own spread about it (4.5 cm)
+    error = np.abs(plan.trajectory - mean_path).mean()
+    assert error < 6e-3 and error < 0.2 * np.abs(training - mean_path).mean()
+    assert np.abs(plan.trajectory - mean_path).max() < 0.02
+    assert plan.covariance is not None
+    eigenvalues = np.linalg.eigvalsh(plan.covariance)
+    assert np.all(eigenvalues > 0)
+    with pytest.raises(LearningInputError, match="trajectories"):
+        planner.network.init_output_bias(np.zeros((3, 100, 2)))
+
+
+def test_plan_returns_gmr_of_the_raw_gmm() -> None:
+    torch.manual_seed(2)
+    planner = GmmPlanner()
+    planner.network.init_output_bias(paths(10))
+    planner.network.eval()
+    image = np.full((240, 320, 3), 128, np.uint8)
+    plan = planner.plan(image)
+    raw = plan.raw
+    assert raw.outputs.shape == (45,) and raw.means.shape == (5, 3) and raw.covariances.shape == (5, 3, 3)
+    # GMR at t = n / 199 from the raw components by numpy, as an independent check
+    t = np.linspace(0.0, 1.0, 200)
+    weights = np.stack(
+        [
+            np.exp(-0.5 * (t - m[0]) ** 2 / c[0, 0]) / np.sqrt(c[0, 0])
+            for m, c in zip(raw.means, raw.covariances, strict=True)
+        ]
+    )
+    weights /= weights.sum(axis=0)
+    conditional = np.stack(
+        [
+            m[1:] + np.outer(t - m[0], c[1:, 0] / c[0, 0])
+            for m, c in zip(raw.means, raw.covariances, strict=True)
+        ]
+    )
+    np.testing.assert_allclose(plan.trajectory, (weights[..., None] * conditional).sum(axis=0), atol=1e-5)
+    assert plan.times.shape == (200,)

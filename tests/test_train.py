@@ -1,0 +1,295 @@
+"""Training of both planners: learning, stages, checkpoints, resume after SIGKILL, DDP, the CLI."""
+
+from __future__ import annotations
+
+import csv
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from tableclean.cli import main as cli_main
+from tableclean.errors import CheckpointError, CheckpointMismatchError, LearningInputError
+from tableclean.learning.checkpoint import read_checkpoint, write_checkpoint
+from tableclean.learning.ddmp_planner import DdmpNetwork, DdmpPlannerConfig
+from tableclean.learning.demo_dataset import DatasetWriter, SplitConfig, SweepDemo, WipeDemo
+from tableclean.learning.gmm_planner import GmmPlanner
+from tableclean.learning.planner import load
+from tableclean.learning.train import DDMP_SCHEDULES, TrainConfig, epoch_batches, train
+
+TABLE_RGB = (206, 184, 150)
+PX_PER_M = 240.0  # virtual camera, paper 1 eq. 3
+
+
+def wipe_demo(index: int) -> WipeDemo:
+    """A dark square stain at a random table spot; the path is a fixed stroke over the stain."""
+    rng = np.random.default_rng(index)
+    x0, y0 = rng.uniform(-0.42, -0.22), rng.uniform(-0.15, 0.15)
+    image = np.full((240, 320, 3), TABLE_RGB, np.uint8)
+    row, col = int((x0 + 1.0) * PX_PER_M), int((y0 + 2.0 / 3.0) * PX_PER_M)
+    image[row - 8 : row + 8, col - 8 : col + 8] = (30, 30, 30)
+    t = np.linspace(0.0, 1.0, 200)
+    path = np.stack([x0 + 0.04 * np.sin(2 * np.pi * t), y0 + 0.08 * (t - 0.5)], axis=1)
+    return WipeDemo(
+        virtual_image=image,
+        trajectory=path,
+        joints=np.zeros((2, 1)),
+        joint_names=("torso_pitch",),
+        raw_image=image,
+        scene_json="{}",
+        task="wipe-marker",
+        arm="right",
+        seed=index,
+    )
+
+
+def sweep_demo(index: int) -> SweepDemo:
+    """A black 10 px marker at a random spot; forcing terms that depend on its position."""
+    rng = np.random.default_rng(100 + index)
+    col, row = (int(v) for v in rng.uniform(30, 170, 2))
+    image = np.full((200, 200, 3), 235, np.uint8)
+    image[row - 5 : row + 5, col - 5 : col + 5] = 0
+    s = np.exp(-4.6 * np.linspace(0.0, 1.0, 480))
+    u, v = (col - 100) / 100, (row - 100) / 100
+    forcing = np.stack([0.1 * u * np.sin(np.pi * s), 0.1 * v * np.sin(np.pi * s), 0.3 * u * v * s], axis=1)
+    return SweepDemo(
+        image=image,
+        clock=s,
+        forcing_terms=forcing,
+        task_parameters=np.array([u, v]),
+        object_px=np.array([col - 0.5, row - 0.5]),
+        marker_size_px=10.0,
+        scene_json="{}",
+        seed=index,
+    )
+
+
+def write_set(path: Path, demos: list[WipeDemo] | list[SweepDemo], seed: int = 1) -> Path:
+    settings = {"count": len(demos)}
+    if isinstance(demos[0], WipeDemo):
+        with DatasetWriter(path, WipeDemo, settings=settings, seed=seed, compression=None) as wipe:
+            wipe.append_batch([d for d in demos if isinstance(d, WipeDemo)])
+            wipe.finalise(SplitConfig(0.7, seed=0))
+    else:
+        with DatasetWriter(path, SweepDemo, settings=settings, seed=seed, compression=None) as sweep:
+            sweep.append_batch([d for d in demos if isinstance(d, SweepDemo)])
+            sweep.finalise(SplitConfig(0.7, seed=0))
+    return path
+
+
+@pytest.fixture(scope="module")
+def wipe_set(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return write_set(tmp_path_factory.mktemp("wipe") / "wipe.h5", [wipe_demo(i) for i in range(40)])
+
+
+@pytest.fixture(scope="module")
+def sweep_set(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return write_set(tmp_path_factory.mktemp("sweep") / "sweep.h5", [sweep_demo(i) for i in range(10)])
+
+
+def weights(path: Path) -> dict[str, torch.Tensor]:
+    model: dict[str, torch.Tensor] = read_checkpoint(path)["model"]
+    return model
+
+
+def assert_same_weights(a: dict[str, torch.Tensor], b: dict[str, torch.Tensor], atol: float) -> None:
+    assert a.keys() == b.keys()
+    for name in a:
+        torch.testing.assert_close(a[name], b[name], atol=atol, rtol=0.0, msg=name)
+
+
+FAST_GMM = TrainConfig(epochs=40, batch_size=14, seed=3, threads=1)
+
+
+def test_gmm_training_beats_the_mean_trajectory_on_the_test_split(wipe_set: Path, tmp_path: Path) -> None:
+    start = time.perf_counter()
+    result = train(FAST_GMM, wipe_set, tmp_path / "run", progress=False)
+    assert time.perf_counter() - start < 60.0
+    last = result.history[-1]
+    baseline = last["test_mae_mean_m"]
+    assert baseline > 0.04  # the stains move by +-0.1 m: the mean path is a poor plan
+    assert last["test_mae_m"] < 0.6 * baseline
+    assert result.history[0]["test_mae_m"] > last["test_mae_m"]
+    for name in ("checkpoint.pt", "metrics.csv", "curves.png"):
+        assert (tmp_path / "run" / name).stat().st_size > 0
+    with open(tmp_path / "run" / "metrics.csv") as handle:
+        rows = list(csv.DictReader(handle))
+    assert [int(r["epoch"]) for r in rows] == list(range(1, 41))
+    assert float(rows[-1]["test_mae_m"]) == pytest.approx(last["test_mae_m"])
+    loaded = load(result.checkpoint)
+    image = wipe_demo(39).virtual_image
+    np.testing.assert_allclose(
+        loaded.plan(image).trajectory, result.planner.plan(image).trajectory, atol=1e-6
+    )
+
+
+def test_untrained_gmm_planner_starts_from_the_mean_motion(wipe_set: Path, tmp_path: Path) -> None:
+    result = train(
+        TrainConfig(epochs=1, batch_size=14, learning_rate=1e-9), wipe_set, tmp_path, progress=False
+    )
+    first = result.history[0]
+    # with the EM bias and small output weights the plan is about the mean path
+    assert first["test_mae_m"] == pytest.approx(first["test_mae_mean_m"], abs=0.01)
+
+
+def test_seeded_runs_are_reproducible_and_bf16_trains(wipe_set: Path, tmp_path: Path) -> None:
+    config = TrainConfig(epochs=3, batch_size=14, seed=5, threads=1)
+    train(config, wipe_set, tmp_path / "a", progress=False)
+    train(config, wipe_set, tmp_path / "b", progress=False)
+    assert_same_weights(weights(tmp_path / "a/checkpoint.pt"), weights(tmp_path / "b/checkpoint.pt"), 0.0)
+    bf16 = train(TrainConfig(epochs=2, batch_size=14, bf16=True), wipe_set, tmp_path / "c", progress=False)
+    assert all(np.isfinite(row["train_loss"]) for row in bf16.history)
+
+
+def test_resume_after_sigkill_gives_the_weights_of_an_uninterrupted_run(
+    wipe_set: Path, tmp_path: Path
+) -> None:
+    epochs = 12
+    options = ["--data", str(wipe_set), "--epochs", str(epochs), "--batch-size", "7", "--seed", "2"]
+    options += ["--threads", "1", "--no-progress"]
+    killed, whole = tmp_path / "killed", tmp_path / "whole"
+    process = subprocess.Popen(
+        [sys.executable, "-m", "tableclean.learning.train", *options, "--out", str(killed)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    checkpoint = killed / "checkpoint.pt"
+    deadline = time.monotonic() + 60.0
+    done = 0
+    while time.monotonic() < deadline and process.poll() is None:
+        if checkpoint.exists():
+            done = int(read_checkpoint(checkpoint)["epoch"])
+            if done >= 3:
+                break
+        time.sleep(0.01)
+    assert process.poll() is None, "the run ended before it could be killed"
+    process.send_signal(signal.SIGKILL)
+    process.wait()
+    done = int(read_checkpoint(checkpoint)["epoch"])
+    assert 3 <= done < epochs
+    config = TrainConfig(epochs=epochs, batch_size=7, seed=2, threads=1)
+    resumed = train(config, wipe_set, killed, resume=True, progress=False)
+    assert [int(r["epoch"]) for r in resumed.history] == list(range(1, epochs + 1))
+    train(config, wipe_set, whole, progress=False)
+    assert_same_weights(weights(checkpoint), weights(whole / "checkpoint.pt"), atol=1e-6)
+
+
+def test_mismatched_checkpoints_are_refused(wipe_set: Path, tmp_path: Path) -> None:
+    config = TrainConfig(epochs=1, batch_size=14)
+    train(config, wipe_set, tmp_path, progress=False)
+    with pytest.raises(CheckpointError, match="--resume"):
+        train(config, wipe_set, tmp_path, progress=False)
+    with pytest.raises(CheckpointMismatchError, match="learning_rate"):
+        train(TrainConfig(epochs=2, batch_size=14, learning_rate=0.01), wipe_set, tmp_path, resume=True)
+    other = write_set(tmp_path / "other.h5", [wipe_demo(i) for i in range(100, 110)])
+    with pytest.raises(CheckpointMismatchError, match="checksum"):
+        train(config, other, tmp_path, resume=True, progress=False)
+    # more epochs of the same GMM run is a resumption, not a mismatch
+    longer = train(TrainConfig(epochs=2, batch_size=14), wipe_set, tmp_path, resume=True, progress=False)
+    assert len(longer.history) == 2
+
+
+def test_checkpoint_round_trip_and_corrupt_files(tmp_path: Path) -> None:
+    planner = GmmPlanner()
+    payload = {
+        "planner": "gmm",
+        "planner_config": planner.config.to_json(),
+        "model": planner.network.state_dict(),
+    }
+    path = write_checkpoint(tmp_path / "c.pt", payload)
+    again = read_checkpoint(path)
+    assert again["planner"] == "gmm" and again["format"] == "tableclean.checkpoint"
+    assert_same_weights(again["model"], planner.network.state_dict(), 0.0)
+    assert not list(tmp_path.glob(".c.pt.tmp-*"))
+    (tmp_path / "cut.pt").write_bytes(path.read_bytes()[:1000])
+    with pytest.raises(CheckpointError, match="truncated"):
+        read_checkpoint(tmp_path / "cut.pt")
+    torch.save({"format": "tableclean.checkpoint", "version": 1, "evil": Path("x")}, tmp_path / "obj.pt")
+    with pytest.raises(CheckpointError):  # weights_only refuses arbitrary objects
+        read_checkpoint(tmp_path / "obj.pt")
+    with pytest.raises(CheckpointError, match="no such"):
+        read_checkpoint(tmp_path / "missing.pt")
+
+
+def test_epoch_batches_split_each_global_batch_across_ranks() -> None:
+    single = epoch_batches(29, 10, seed=4, epoch=2)
+    ranks = [epoch_batches(29, 10, seed=4, epoch=2, rank=r, world=2) for r in range(2)]
+    assert [len(b) for b in single] == [10, 10, 9]
+    for j, batch in enumerate(single):
+        assert sorted(ranks[0][j] + ranks[1][j]) == sorted(batch)
+    assert epoch_batches(29, 10, seed=4, epoch=3) != single
+    assert len(epoch_batches(21, 10, seed=0, epoch=0, rank=0, world=2)) == 2  # the 1-sample batch is dropped
+
+
+def test_ddmp_trains_in_three_stages_with_paper_schedules(sweep_set: Path, tmp_path: Path) -> None:
+    result = train(
+        TrainConfig(planner="ddmp", stage_epochs=(1, 2, 1), batch_size=4, threads=2),
+        sweep_set,
+        tmp_path / "all",
+        progress=False,
+    )
+    assert [(int(r["stage"]), r["lr"]) for r in result.history] == [
+        (1, 1e-3),
+        (2, 1e-2),
+        (2, 1e-2),
+        (3, 1e-3),
+    ]
+    assert all(np.isfinite(r["train_loss"]) for r in result.history)
+    assert DDMP_SCHEDULES[1].rate(20) == pytest.approx(5e-3) and DDMP_SCHEDULES[1].rate(500) == 1e-4
+    assert DDMP_SCHEDULES[2].rate(3) == pytest.approx(5e-4) and DDMP_SCHEDULES[2].rate(30) == 1e-4
+    torch.manual_seed(0)
+    fresh = DdmpNetwork(DdmpPlannerConfig()).state_dict()
+    runs = {}
+    for stages, trained in (((46, 0, 0), "convs"), ((0, 40, 0), "fc")):
+        config = TrainConfig(planner="ddmp", stage_epochs=stages, batch_size=7, threads=2)
+        runs[trained] = train(config, sweep_set, tmp_path / trained, progress=False).history
+        model = weights(tmp_path / trained / "checkpoint.pt")
+        for name, value in model.items():
+            if name.startswith(("convs", "fc")):  # parameters; the buffers hold data statistics
+                changed = not torch.equal(value, fresh[name])
+                assert changed == name.startswith(trained), name
+    # stage 1 finds the unseen test markers through the soft-argmax (55 px off at the start)
+    assert runs["convs"][0]["test_position_error_px"] > 30.0
+    assert runs["convs"][-1]["test_position_error_px"] < 1.0
+    # stage 2: the fully connected layers learn forcing terms from the marker position
+    assert runs["fc"][-1]["test_forcing_nmse"] < 0.5 * runs["fc"][0]["test_forcing_nmse"]
+
+
+def test_two_process_torchrun_matches_one_process(wipe_set: Path, tmp_path: Path) -> None:
+    torchrun = shutil.which("torchrun") or str(Path(sys.executable).with_name("torchrun"))
+    options = ["--data", str(wipe_set), "--epochs", "3", "--batch-size", "14", "--seed", "6", "--no-progress"]
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    command = [*options, "--out", str(tmp_path / "ddp"), "--threads", "1"]
+    completed = subprocess.run(
+        [torchrun, "--standalone", "--nproc-per-node", "2", "-m", "tableclean.learning.train", *command],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env=env,
+    )
+    assert completed.returncode == 0, completed.stderr[-3000:]
+    single = train(
+        TrainConfig(epochs=3, batch_size=14, seed=6, threads=1), wipe_set, tmp_path / "one", progress=False
+    )
+    assert_same_weights(weights(tmp_path / "ddp/checkpoint.pt"), weights(single.checkpoint), atol=1e-4)
+    ddp_history = read_checkpoint(tmp_path / "ddp/checkpoint.pt")["history"]
+    assert ddp_history[-1]["test_mae_m"] == pytest.approx(single.history[-1]["test_mae_m"], rel=1e-3)
+
+
+def test_tableclean_train_command(wipe_set: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    code = cli_main(
+        ["train", "--data", str(wipe_set), "--out", str(tmp_path), "--epochs", "2", "--no-progress"]
+    )
+    assert code == 0
+    assert "trained gmm for 2 epochs" in capsys.readouterr().out
+    assert cli_main(["train", "--data", str(wipe_set), "--out", str(tmp_path), "--epochs", "2"]) == 2
+    assert "--resume" in capsys.readouterr().err
+    with pytest.raises(LearningInputError, match="augment_factor"):
+        TrainConfig(augment_factor=0)
