@@ -21,13 +21,17 @@ roll the forcing terms out), the scene ranges and the camera crop.
 
 from __future__ import annotations
 
+import math
 import sys
+import time
 from dataclasses import asdict
+from pathlib import Path
 
 import numpy as np
+from tqdm import tqdm
 
-from tableclean.errors import SimulationError
-from tableclean.learning.demo_dataset import SweepDemo
+from tableclean.errors import GenerationError, SimulationError
+from tableclean.learning.demo_dataset import DatasetWriter, SplitConfig, SweepDemo
 from tableclean.sim.scene import scene_to_json
 from tableclean.sim.scene_generators import SweepSettings, random_sweep_scene
 from tableclean.sim.sweep_rendering import (
@@ -39,6 +43,7 @@ from tableclean.sim.sweep_rendering import (
     render_sweep_frame,
 )
 from tableclean.sim.sweep_teacher import SweepTeacherConfig, default_teacher
+from tableclean.sim.wipe_demos import GenerationReport, default_batch_size
 
 #: Version of the generator: bump it when the same seed would make other motions.
 SWEEP_GENERATOR_VERSION = 1
@@ -135,3 +140,41 @@ def make_sweep_demos(count: int, seed: int, *, progress: bool = False, first: in
         if progress:
             print(f"\rsweep {k + 1}/{count}", end="\n" if k + 1 == count else "", file=sys.stderr, flush=True)
     return demos
+
+
+def generate_sweep_dataset(
+    path: str | Path, count: int, seed: int, *, progress: bool = True
+) -> GenerationReport:
+    """Generate (or resume) a sweep data set of ``count`` motions at ``path`` and write its 70/30 split.
+
+    Motions are made in batches of :func:`~tableclean.sim.wipe_demos.default_batch_size`,
+    each appended atomically; a file made with the same settings and seed is resumed
+    from the motions it holds.
+
+    Args:
+        path: the HDF5 file (:mod:`tableclean.learning.demo_dataset` layout).
+        count: motions wanted, >= 1.
+        seed: the data-set seed, >= 0; also the split's seed.
+        progress: show a tqdm bar on stderr.
+
+    Raises:
+        GenerationError: the file already holds more than ``count`` motions.
+        DatasetError: the file holds a set of other settings or seed, or is locked or corrupt.
+    """
+    start = time.perf_counter()
+    batch = default_batch_size(count)
+    with DatasetWriter(path, SweepDemo, settings=SWEEP_SETTINGS, seed=seed) as writer:
+        done = writer.existing_count()
+        if done > count:
+            raise GenerationError(f"{path} already holds {done} sweeps, more than the {count} asked for")
+        made = time.perf_counter()
+        with tqdm(total=count, initial=done, desc="sweep demos", unit="demo", disable=not progress) as bar:
+            for first in range(done, count, batch):
+                demos = make_sweep_demos(min(batch, count - first), seed, first=first)
+                writer.append_batch(demos)
+                bar.update(len(demos))
+        made = time.perf_counter() - made
+        split = writer.finalise(SplitConfig(0.7, seed=seed))
+        total = writer.existing_count()
+    per_demo = made / (count - done) if count > done else math.nan
+    return GenerationReport(Path(path), total, done, time.perf_counter() - start, per_demo, split)
