@@ -1,0 +1,167 @@
+"""The closed loop of paper 1 (``tableclean.cleaning_pipeline``) with a tiny trained planner."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from tiny_planners import tiny_ddmp_checkpoint, tiny_gmm_checkpoint
+
+from tableclean.cleaning_pipeline import (
+    CleanConfig,
+    CleaningPipeline,
+    Repetition,
+    calibrate_scene,
+    load_calibration,
+    load_gmm_planner,
+    load_table_scene,
+    model_table_height,
+    random_table_scene,
+    write_outputs,
+)
+from tableclean.errors import (
+    CalibrationFileError,
+    CheckpointError,
+    OutOfReachError,
+    SceneError,
+    UnknownArmError,
+    UnknownRobotError,
+)
+from tableclean.learning.planner import Planner, load
+from tableclean.robots import ICubArmModel
+from tableclean.sim import random_sweep_scene, save_scene
+from tableclean.sim.scene import RobotErrors
+from tableclean.vision.table_calibration import TableCalibration
+
+
+@pytest.fixture(scope="module")
+def planner() -> Planner[Any]:
+    return load_gmm_planner(tiny_gmm_checkpoint())
+
+
+@pytest.fixture(scope="module")
+def marker_run(planner: Planner[Any]) -> tuple[CleaningPipeline, list[Repetition]]:
+    pipeline = CleaningPipeline(
+        random_table_scene(1, "marker", "right", -0.10), planner, config=CleanConfig(3)
+    )
+    return pipeline, list(pipeline.run().repetitions)
+
+
+def test_m1_drops_over_repetitions_on_a_seeded_marker_scene(
+    marker_run: tuple[CleaningPipeline, list[Repetition]],
+) -> None:
+    _, reps = marker_run
+    true_m1 = [r.m1_true for r in reps]
+    assert all(b < a for a, b in zip([100.0, *true_m1], true_m1, strict=False))
+    assert true_m1[-1] < 60.0
+    assert reps[-1].m1_segmented < reps[0].m1_segmented < 100.0
+    assert all(math.isnan(r.m2_true) and math.isnan(r.m2_segmented) for r in reps)
+
+
+def test_true_contact_force_stays_in_the_band_despite_kinematic_errors(
+    marker_run: tuple[CleaningPipeline, list[Repetition]],
+) -> None:
+    pipeline, reps = marker_run
+    for r in reps:
+        assert 2.0 <= r.force_min <= r.force_max <= 10.0
+        assert r.in_contact == 1.0
+        assert r.tracking_error_mean < 1e-3
+        # the model believes the table 1-1.5 cm higher than it is; the tracker aims there
+        assert 0.008 < r.tracked_height - pipeline.table_height < 0.02
+
+
+def test_one_repetition_takes_under_a_second(marker_run: tuple[CleaningPipeline, list[Repetition]]) -> None:
+    _, reps = marker_run
+    assert float(np.median([r.seconds for r in reps])) < 1.0
+
+
+def test_repetitions_record_the_planned_and_executed_paths(
+    marker_run: tuple[CleaningPipeline, list[Repetition]], tmp_path: Path
+) -> None:
+    pipeline, reps = marker_run
+    r = reps[0]
+    assert r.planned.shape == (200, 2) and r.executed.shape[1] == 2
+    assert r.virtual_image.shape == (240, 320, 3) and r.virtual_image.dtype == np.uint8
+    # G maps the image onto the model's frame; the true hand lands where the plan is, within 1 cm
+    assert np.linalg.norm(r.executed[-1] - r.planned[-1]) < 0.01
+    run = pipeline.run()
+    files = write_outputs(run, tmp_path)
+    assert {f.name for f in files} == {"rep_1.png", "rep_2.png", "rep_3.png", "metrics.png"}
+    assert all(f.stat().st_size > 1000 for f in files)
+
+
+def test_same_scene_and_calibration_repeat_exactly(
+    planner: Planner[Any], marker_run: tuple[CleaningPipeline, list[Repetition]]
+) -> None:
+    pipeline, reps = marker_run
+    again = CleaningPipeline(pipeline.scene, planner, pipeline.calibration, CleanConfig(1)).repetition()
+    assert again.m1_true == reps[0].m1_true
+    assert again.m1_segmented == reps[0].m1_segmented
+    np.testing.assert_array_equal(again.executed, reps[0].executed)
+
+
+def test_lentil_scene_reports_m2_by_segmentation_and_ground_truth(planner: Planner[Any]) -> None:
+    scene = random_table_scene(2, "lentils", "right", -0.05)
+    run = CleaningPipeline(scene, planner, config=CleanConfig(1)).run()
+    rep = run.repetitions[0]
+    assert math.isfinite(rep.m2_true) and math.isfinite(rep.m2_segmented)
+    assert abs(rep.m2_segmented - rep.m2_true) < 0.03
+    assert math.isfinite(run.initial_m2_true) and math.isnan(rep.m1_true)
+
+
+def test_model_table_height_is_the_true_height_without_kinematic_errors() -> None:
+    scene = replace(random_table_scene(0, "marker", "right", -0.05), kinematic_errors=RobotErrors())
+    calibration = calibrate_scene(ICubArmModel("right"), scene, views=1)
+    assert model_table_height(calibration, np.array([[-0.3, 0.1]])) == pytest.approx(-0.05, abs=2e-4)
+
+
+def test_unreachable_table_height_is_refused(planner: Planner[Any]) -> None:
+    with pytest.raises(OutOfReachError, match="outside what the iCub reaches"):
+        random_table_scene(0, "marker", "right", -0.30)
+    scene = random_table_scene(0, "marker", "right", -0.10)
+    low = replace(scene, table=replace(scene.table, height=-0.30))
+    with pytest.raises(OutOfReachError, match="outside what the iCub reaches"):
+        CleaningPipeline(low, planner)
+
+
+def test_wrong_arm_robot_or_planner_kind_is_refused(planner: Planner[Any]) -> None:
+    scene = random_table_scene(0, "marker", "right", -0.10)
+    with pytest.raises(UnknownArmError, match="right arm"):
+        CleaningPipeline(scene, planner, arm="left")
+    with pytest.raises(UnknownArmError, match="one of right, left"):
+        CleaningPipeline(scene, planner, arm="middle")
+    with pytest.raises(UnknownRobotError, match="icub"):
+        CleaningPipeline(scene, planner, robot="kuka")
+    with pytest.raises(CheckpointError, match="needs a gmm planner"):
+        CleaningPipeline(scene, load(tiny_ddmp_checkpoint()))
+
+
+def test_missing_checkpoint_says_how_to_make_one(tmp_path: Path) -> None:
+    with pytest.raises(CheckpointError, match="tableclean train --planner gmm"):
+        load_gmm_planner(tmp_path / "none.pt")
+
+
+def test_bad_scene_files_are_refused(tmp_path: Path) -> None:
+    broken = tmp_path / "broken.json"
+    broken.write_text('{"schema_version": 1, "robot": "icub", "dirt": [', encoding="utf-8")
+    with pytest.raises(SceneError, match="not valid JSON"):
+        load_table_scene(broken)
+    sweep = tmp_path / "sweep.json"
+    save_scene(random_sweep_scene(0), sweep)
+    with pytest.raises(SceneError, match="tableclean sweep"):
+        load_table_scene(sweep)
+
+
+def test_calibration_of_another_height_is_refused(
+    marker_run: tuple[CleaningPipeline, list[Repetition]], tmp_path: Path
+) -> None:
+    pipeline, _ = marker_run
+    path = pipeline.calibration.save(tmp_path / "calibration.json")
+    assert isinstance(load_calibration(path, pipeline.scene), TableCalibration)
+    other = replace(pipeline.scene, table=replace(pipeline.scene.table, height=-0.05))
+    with pytest.raises(CalibrationFileError, match="one height only"):
+        load_calibration(path, other)
