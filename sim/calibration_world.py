@@ -22,7 +22,9 @@ from tableclean.sim.kinematic_errors import KinematicErrors, TrueKinematics
 from tableclean.sim.planar_renderer import PlanarRenderer, RenderSettings
 from tableclean.sim.table_texture import TableTexture
 from tableclean.vision.pinhole_camera import PinholeCamera
+from tableclean.vision.table_calibration import MarkerView, TableCalibration, calibrate_table
 from tableclean.vision.table_markers import TableMarkers
+from tableclean.vision.virtual_camera import VirtualCamera
 
 FloatArray = NDArray[np.float64]
 _DEG = np.pi / 180.0
@@ -151,3 +153,24 @@ class CalibrationWorld:
         )
         out[:, :3] = torso_deg * spread * _DEG
         return np.asarray(np.clip(out, self.model.limits.lower, self.model.limits.upper))
+
+    def calibrate(self, views: int = 3, *, seed: int = 0, spread: float = 0.5) -> TableCalibration:
+        """G (paper 1 eq. 4) as ``tableclean calibrate`` computes it in simulation.
+
+        The hand measures the markers (:meth:`measure_markers`), then G is fitted by
+        :func:`~tableclean.vision.table_calibration.calibrate_table` on ``views`` images:
+        the neutral posture and ``views - 1`` torso-moved ones (:meth:`postures`).
+
+        Args:
+            views: images of the marked table, >= 1.
+            seed: seed of the torso postures.
+            spread: scale of the torso ranges of :meth:`postures`.
+        """
+        if views < 1:
+            raise SimulationError(f"calibration needs at least one view; got {views}")
+        measured = self.measure_markers()
+        positions = dict(zip(measured.ids, measured.positions, strict=True))
+        postures = self.postures(views - 1, seed=seed, spread=spread)
+        shots = [MarkerView(q, self.capture(q)) for q in [self.model.neutral(), *postures]]
+        virtual = VirtualCamera(self.model, self.model_camera, self.table_height, eye=self.eye)
+        return calibrate_table(virtual, shots, positions)

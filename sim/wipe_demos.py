@@ -71,7 +71,7 @@ from tableclean.sim.scene import RobotErrors, TableScene, scene_to_json
 from tableclean.sim.scene_generators import random_lentil_scene, random_marker_scene
 from tableclean.sim.scene_rendering import SceneRenderer, SceneRenderSettings
 from tableclean.sim.wipe_teacher import TeacherConfig, TeacherPath, demonstrate
-from tableclean.vision.table_calibration import MarkerView, TableCalibration, calibrate_table
+from tableclean.vision.table_calibration import TableCalibration
 from tableclean.vision.virtual_camera import VirtualCamera
 
 FloatArray = NDArray[np.float64]
@@ -219,21 +219,15 @@ def dataset_calibration(settings: WipeDemoSettings, robot: ICubArmModel | None =
         robot: the arm model; built if not given.
     """
     model = robot if robot is not None else ICubArmModel(settings.arm)
-    camera = SceneRenderSettings().camera
     world = CalibrationWorld(
         model,
         settings.table_height,
         errors=settings.errors(),
-        camera=camera,
+        camera=SceneRenderSettings().camera,
         eye=settings.eye,
         seed=settings.calibration_seed,
     )
-    measured = world.measure_markers()
-    positions = dict(zip(measured.ids, measured.positions, strict=True))
-    postures = world.postures(settings.calibration_views - 1, seed=settings.calibration_seed, spread=0.5)
-    views = [MarkerView(q, world.capture(q)) for q in [model.neutral(), *postures]]
-    virtual = VirtualCamera(model, camera, settings.table_height, eye=settings.eye)
-    return calibrate_table(virtual, views, positions)
+    return world.calibrate(settings.calibration_views, seed=settings.calibration_seed)
 
 
 def resample_in_time(values: FloatArray, count: int = TRAJECTORY_POINTS) -> FloatArray:

@@ -74,8 +74,8 @@ from tableclean.sim.scene_rendering import SceneRenderer, SceneRenderSettings, s
 from tableclean.sim.segmentation_metrics import SegmentationMetrics, compare_with_ground_truth
 from tableclean.sim.wipe_demos import robot_errors_of
 from tableclean.vision.atomic_files import write_text_atomic
-from tableclean.vision.table_calibration import MarkerView, TableCalibration, calibrate_table
-from tableclean.vision.virtual_camera import VIRTUAL_FRAME, VirtualCamera
+from tableclean.vision.table_calibration import TableCalibration
+from tableclean.vision.virtual_camera import VIRTUAL_FRAME
 
 FloatArray = NDArray[np.float64]
 ImageU8 = NDArray[np.uint8]
@@ -357,15 +357,10 @@ def calibrate_scene(
         views: views of the marked table, >= 1.
         seed: seed of the table's grain and of the views.
     """
-    camera = SceneRenderSettings().camera
     errors = scene_kinematic_errors(scene.kinematic_errors)
-    height = scene.table.height
-    world = CalibrationWorld(robot, height, errors=errors, camera=camera, eye=eye, seed=seed)
-    measured = world.measure_markers()
-    positions = dict(zip(measured.ids, measured.positions, strict=True))
-    postures = world.postures(views - 1, seed=seed, spread=0.5)
-    shots = [MarkerView(q, world.capture(q)) for q in [robot.neutral(), *postures]]
-    return calibrate_table(VirtualCamera(robot, camera, height, eye=eye), shots, positions)
+    camera = SceneRenderSettings().camera
+    world = CalibrationWorld(robot, scene.table.height, errors=errors, camera=camera, eye=eye, seed=seed)
+    return world.calibrate(views, seed=seed)
 
 
 def model_table_height(calibration: TableCalibration, xy: FloatArray) -> float:
