@@ -9,6 +9,12 @@ Commands:
         with checkpoints, resume, metrics.csv and curves.png (``tableclean.learning.train``).
     generate: make a demonstration data set (iCub wipes, paper 1, or KUKA sweeps, paper 2),
         resumable, with a progress bar and worker processes.
+    evaluate-planner: measure a trained planner on a data set as the papers report it (paper 1
+        MAE in cm with example plots; paper 2 Table I and the forcing terms of Fig. 9b).
+    clean: paper 1's closed loop on the iCub, repetition after repetition with no human in the
+        loop (``tableclean.cleaning_pipeline``).
+    sweep: paper 2's sweep on the KUKA with the Deep-DMP planner, with goal change and temporal
+        scaling (``tableclean.sweep_pipeline``).
 """
 
 from __future__ import annotations
@@ -18,13 +24,15 @@ import json
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from tableclean.cleaning_pipeline import add_clean_arguments, run_clean
 from tableclean.control import ToolPlacer
 from tableclean.errors import (
     CalibrationFileError,
+    CheckpointError,
     GenerationError,
     ImageFormatError,
     JointValueError,
@@ -32,9 +40,12 @@ from tableclean.errors import (
 )
 from tableclean.learning.train import add_train_arguments, run_from_args
 from tableclean.robots import ARMS, ICubArmModel, RobotModel, load_robot
+from tableclean.sweep_pipeline import add_sweep_arguments, run_sweep
 
 if TYPE_CHECKING:
-    from tableclean.sim.wipe_demos import GenerationReport
+    from tableclean.learning.ddmp_planner import DdmpPlanner
+    from tableclean.learning.demo_dataset import DemoDataset, SplitName, SweepDemo, WipeDemo
+    from tableclean.learning.gmm_planner import GmmPlanner
 
 
 def _place_on_table(robot: RobotModel, height: float | None) -> dict[str, object]:
@@ -231,44 +242,15 @@ def _calibrate(args: argparse.Namespace) -> int:
 _DEFAULT_COUNTS = {"wipe-marker": 659, "wipe-lentils": 659, "wipe": 659, "sweep": 50}
 
 
-def _generate_sweep(out: Path, count: int, seed: int, progress: bool) -> GenerationReport:
-    """Write ``count`` sweep motions to ``out`` in atomic batches, resuming what the file holds."""
-    import math
-    import time
-
-    from tqdm import tqdm
-
-    from tableclean.learning.demo_dataset import DatasetWriter, SplitConfig, SweepDemo
-    from tableclean.sim.sweep_demos import SWEEP_SETTINGS, make_sweep_demos
-    from tableclean.sim.wipe_demos import GenerationReport, default_batch_size
-
-    start = time.perf_counter()
-    batch = default_batch_size(count)
-    with DatasetWriter(out, SweepDemo, settings=SWEEP_SETTINGS, seed=seed) as writer:
-        done = writer.existing_count()
-        if done > count:
-            raise GenerationError(f"{out} already holds {done} sweeps, more than the {count} asked for")
-        made = time.perf_counter()
-        with tqdm(total=count, initial=done, desc="sweep demos", unit="demo", disable=not progress) as bar:
-            for first in range(done, count, batch):
-                demos = make_sweep_demos(min(batch, count - first), seed, first=first)
-                writer.append_batch(demos)
-                bar.update(len(demos))
-        made = time.perf_counter() - made
-        split = writer.finalise(SplitConfig(0.7, seed=seed))
-        total = writer.existing_count()
-    per_demo = made / (count - done) if count > done else math.nan
-    return GenerationReport(out, total, done, time.perf_counter() - start, per_demo, split)
-
-
 def _generate(args: argparse.Namespace) -> int:
+    from tableclean.sim.sweep_demos import generate_sweep_dataset
     from tableclean.sim.wipe_demos import WipeDemoSettings, generate_wipe_dataset
 
     count = _DEFAULT_COUNTS[args.task] if args.count is None else args.count
     out = Path(args.out or f"out/{args.task}_demos.h5")
     try:
         if args.task == "sweep":
-            report = _generate_sweep(out, count, args.seed, not args.no_progress)
+            report = generate_sweep_dataset(out, count, args.seed, progress=not args.no_progress)
         else:
             settings = WipeDemoSettings(task=args.task, arm=args.arm, table_height=args.table_height)
             report = generate_wipe_dataset(
@@ -300,6 +282,170 @@ def _generate(args: argparse.Namespace) -> int:
         f"wrote {report.num_demos} {args.task} demos to {report.path} in {report.seconds:.1f} s"
         f"{per_demo}{resumed}; split {summary['train']} train / {summary['test']} test"
     )
+    return 0
+
+
+def _teacher_spread(dataset: DemoDataset[WipeDemo], indices: np.ndarray) -> tuple[float, float]:
+    """Teacher-to-teacher spread on a set's scenes: two fresh teacher samples per scene.
+
+    Each scene is re-demonstrated twice by the set's scripted teacher with the generators
+    (seed, 1) and (seed, 2) of the demo's seed; returns the mean over scenes of their MAE and
+    of their mean point distance [m], the measures of ``planner_evaluation``.
+    """
+    from tableclean.learning.planner_evaluation import mean_point_distance, trajectory_mae
+    from tableclean.sim.scene import TableScene, scene_from_json
+    from tableclean.sim.wipe_teacher import TeacherConfig, demonstrate
+
+    style: dict[str, Any] = {
+        k: tuple(v) if isinstance(v, list) else v for k, v in dataset.settings.get("teacher", {}).items()
+    }
+    config = TeacherConfig(**style)
+    first, second = [], []
+    for index in indices:
+        demo = dataset[int(index)]
+        scene = scene_from_json(demo.scene_json)
+        if not isinstance(scene, TableScene):
+            raise GenerationError(f"{dataset.path}: demo {index} holds no table scene; regenerate the set")
+        first.append(demonstrate(scene, np.random.default_rng([demo.seed, 1]), config).points)
+        second.append(demonstrate(scene, np.random.default_rng([demo.seed, 2]), config).points)
+    a, b = np.stack(first), np.stack(second)
+    return float(trajectory_mae(a, b).mean()), float(mean_point_distance(a, b).mean())
+
+
+def _real_object_views(dataset: DemoDataset[SweepDemo], indices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The set's sweep scenes rendered without the marker: (M, 200, 200, 3) images, (M, 2) centres [px]."""
+    from dataclasses import replace
+
+    from tableclean.sim.scene import SweepScene, scene_from_json
+    from tableclean.sim.sweep_rendering import render_sweep_frame
+
+    images, centres = [], []
+    for index in indices:
+        scene = scene_from_json(dataset[int(index)].scene_json)
+        if not isinstance(scene, SweepScene):
+            raise GenerationError(f"{dataset.path}: demo {index} holds no sweep scene; regenerate the set")
+        view = render_sweep_frame(replace(scene, marker=None))
+        images.append(view.image)
+        centres.append(view.object_px)
+    return np.stack(images), np.stack(centres)
+
+
+def _evaluate_gmm(
+    planner: GmmPlanner, dataset: DemoDataset[WipeDemo], args: argparse.Namespace
+) -> dict[str, object]:
+    from tableclean.learning.planner_evaluation import gmm_split_metrics, load_split, plot_gmm_examples
+
+    report: dict[str, object] = {"planner": "gmm", "arch": planner.config.arch}
+    for split in ("train", "test"):
+        result = gmm_split_metrics(planner, dataset, split)
+        report[f"{split}_mae_cm"] = round(100 * result.mae, 3)
+        report[f"{split}_distance_cm"] = round(100 * result.distance, 3)
+        report[f"{split}_count"] = len(result.mae_m)
+    paths = {s: load_split(dataset, s, ("trajectory",))["trajectory"] for s in ("train", "test")}
+    mean_path = np.abs(paths["test"] - paths["train"].mean(axis=0))
+    report["mean_path_mae_cm"] = round(100 * float(mean_path.mean()), 3)
+    report["mean_path_distance_cm"] = round(100 * float(np.linalg.norm(mean_path, axis=-1).mean()), 3)
+    if not args.no_spread:
+        spread_mae, spread_distance = _teacher_spread(dataset, dataset.split("test"))
+        report["teacher_spread_mae_cm"] = round(100 * spread_mae, 3)
+        report["teacher_spread_distance_cm"] = round(100 * spread_distance, 3)
+    if args.examples:
+        chosen = dataset.split("test")[: args.examples]
+        frames = np.stack([dataset.read_fields(int(i), ("virtual_image",))["virtual_image"] for i in chosen])
+        demos = np.stack([dataset.read_fields(int(i), ("trajectory",))["trajectory"] for i in chosen])
+        planned = planner.plan_many(frames).trajectory
+        errors = 100 * np.abs(planned - demos).mean(axis=(1, 2))
+        titles = [f"test demo {i}: MAE {e:.1f} cm" for i, e in zip(chosen, errors, strict=True)]
+        figure = plot_gmm_examples(frames, planned, demos, Path(args.out) / "gmm_examples.png", titles)
+        report["figure"] = str(figure)
+    return report
+
+
+def _evaluate_ddmp(
+    planner: DdmpPlanner, dataset: DemoDataset[SweepDemo], args: argparse.Namespace
+) -> dict[str, object]:
+    from tableclean.learning.planner_evaluation import (
+        ddmp_split_metrics,
+        evaluate_ddmp,
+        format_table_i,
+        load_split,
+        plot_forcing_terms,
+    )
+
+    report: dict[str, object] = {"planner": "ddmp"}
+    table = {}
+    splits: tuple[tuple[SplitName, str], ...] = (("train", "Training"), ("test", "Validation"))
+    for split, name in splits:
+        marker = ddmp_split_metrics(planner, dataset, split)
+        row = {"Marker": marker.position}
+        if not args.no_real_objects:
+            images, centres = _real_object_views(dataset, dataset.split(split))
+            row["Real objects"] = evaluate_ddmp(planner, images, centres).position
+        table[name] = row
+        for obj, accuracy in row.items():
+            key = f"{split}_{'marker' if obj == 'Marker' else 'objects'}"
+            report[f"{key}_error_px"] = [round(float(v), 3) for v in accuracy.error_px]
+            report[f"{key}_accuracy_pct"] = [round(float(v), 2) for v in accuracy.accuracy_pct]
+        if marker.forcing_nrms is not None:
+            report[f"{split}_forcing_nrms_pct"] = [round(100 * float(v), 3) for v in marker.forcing_nrms]
+        report[f"{split}_count"] = marker.position.images
+    report["table_i"] = format_table_i(table)
+    # paper 2 Fig. 9b: the first test motions' forcing terms beside the teacher's
+    count = max(args.examples, 1)
+    fields = ("image", "object_px", "clock", "forcing_terms")
+    shown = {k: v[:count] for k, v in load_split(dataset, "test", fields).items()}
+    result = evaluate_ddmp(
+        planner, shown["image"], shown["object_px"], shown["clock"], shown["forcing_terms"]
+    )
+    if result.forcing_terms is not None:
+        out = Path(args.out) / "forcing_terms.png"
+        report["figure"] = str(
+            plot_forcing_terms(shown["clock"], result.forcing_terms, shown["forcing_terms"], out)
+        )
+    return report
+
+
+def _evaluate_planner(args: argparse.Namespace) -> int:
+    from tableclean.learning.ddmp_planner import DdmpPlanner
+    from tableclean.learning.demo_dataset import DemoDataset, SweepDemo, WipeDemo
+    from tableclean.learning.gmm_planner import GmmPlanner
+    from tableclean.learning.planner import load
+
+    planner = load(args.checkpoint)
+    if isinstance(planner, GmmPlanner):
+        report = _evaluate_gmm(planner, DemoDataset(args.data, WipeDemo), args)
+    elif isinstance(planner, DdmpPlanner):
+        report = _evaluate_ddmp(planner, DemoDataset(args.data, SweepDemo), args)
+    else:
+        raise CheckpointError(f"{args.checkpoint}: a {planner.kind!r} planner cannot be evaluated")
+    report = {"checkpoint": str(args.checkpoint), "data": str(args.data), **report}
+    if args.json:
+        print(json.dumps(report, indent=2))
+        return 0
+    print(f"{report['planner']} planner {args.checkpoint} on {args.data}")
+    if report["planner"] == "gmm":
+        print(f"{'':34}{'MAE [cm]':>10}{'mean point distance [cm]':>27}")
+        rows = [
+            (f"train ({report['train_count']} demos, stored images)", "train"),
+            (f"test ({report['test_count']} demos)", "test"),
+            ("mean training path on test", "mean_path"),
+            ("teacher vs teacher, test scenes", "teacher_spread"),
+        ]
+        for label, key in rows:
+            if f"{key}_mae_cm" in report:
+                print(f"{label:<34}{report[f'{key}_mae_cm']:>10.2f}{report[f'{key}_distance_cm']:>27.2f}")
+        print("paper 1 (Fig. 6, 250 epochs): 3 cm train, 7 cm test MAE")
+    else:
+        print("soft-argmax position errors (px) and accuracies (%, paper 2 eq. 5), as paper 2 Table I:")
+        print(report["table_i"])
+        print("paper 2: marker 1.87 / 4.56 px (training), real objects 3.23 / 8.28 px")
+        for split, name in (("train", "training"), ("test", "validation")):
+            nrms = report.get(f"{split}_forcing_nrms_pct")
+            if isinstance(nrms, list):
+                shown = ", ".join(f"{dof} {v:.2f} %" for dof, v in zip(("x", "y", "yaw"), nrms, strict=True))
+                print(f"forcing terms vs TP-DMP ({name}): NRMS {shown}")
+    if "figure" in report:
+        print(f"wrote {report['figure']}")
     return 0
 
 
@@ -390,6 +536,47 @@ def build_parser() -> argparse.ArgumentParser:
     gen.add_argument("--no-progress", action="store_true", help="no progress bar")
     gen.add_argument("--json", action="store_true", help="print machine-readable JSON")
     gen.set_defaults(run=_generate)
+
+    ev = commands.add_parser(
+        "evaluate-planner",
+        help="measure a trained planner on a data set (paper 1 MAE, paper 2 Table I and Fig. 9b)",
+        description="Load a checkpoint and measure it on the stored images of a data set's train and test "
+        "splits, without augmentation. GMM planner (wipe set): train and test MAE in cm as paper 1, beside "
+        "the mean training path and the teacher-to-teacher spread on the test scenes, and a PNG of planned "
+        "(blue) and demonstrated (green) paths. Deep-DMP (sweep set): soft-argmax errors in px and paper 2 "
+        "eq. 5 accuracies as its Table I, for the marker and for the same scenes rendered without the "
+        "marker (real objects), the forcing terms' normalised RMS against the TP-DMP teacher, and a PNG "
+        "like paper 2 Fig. 9b.",
+    )
+    ev.add_argument("--checkpoint", required=True, help="checkpoint of `tableclean train` (or models/*.pt)")
+    ev.add_argument("--data", required=True, help="HDF5 set of `tableclean generate` (wipe or sweep)")
+    ev.add_argument("--out", default="out/evaluation", help="folder of the figures (default out/evaluation)")
+    ev.add_argument("--examples", type=_at_least(0), default=6, help="test demos in the figures (default 6)")
+    ev.add_argument("--no-spread", action="store_true", help="GMM: skip the teacher-to-teacher spread")
+    ev.add_argument("--no-real-objects", action="store_true", help="D-DMP: skip the marker-free renders")
+    ev.add_argument("--json", action="store_true", help="print machine-readable JSON")
+    ev.set_defaults(run=_evaluate_planner)
+
+    clean = commands.add_parser(
+        "clean",
+        help="paper 1's closed loop: clean an iCub table scene, repetition after repetition",
+        description="Each repetition renders the robot camera image, warps it into the virtual image with "
+        "H(q) and G (calibrated first unless --calibration is given), plans with the GMM planner and GMR, "
+        "tracks the path with the force-bounded tracker, wipes in the simulator, and measures m1 or m2 "
+        "by segmentation beside the ground truth, the contact-force range, the tracking error and the time.",
+    )
+    add_clean_arguments(clean)
+    clean.set_defaults(run=run_clean)
+
+    sweep = commands.add_parser(
+        "sweep",
+        help="paper 2's sweep: the KUKA pushes the trash into the dustpan with the Deep-DMP planner",
+        description="Render the fixed camera's 200 x 200 image, plan the x, y and yaw DMPs with the Deep-DMP "
+        "planner (--goal moves the dustpan and the DMP goal, --tau scales the duration), track with the "
+        "KUKA tracker, push the trash in the simulator, and report success and the final distance.",
+    )
+    add_sweep_arguments(sweep)
+    sweep.set_defaults(run=run_sweep)
     return parser
 
 

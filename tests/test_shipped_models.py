@@ -1,0 +1,76 @@
+"""The shipped checkpoints in models/: small, documented, and reproducing their recorded metrics.
+
+Each model's JSON names a fresh seeded validation set (task, count, seed) and the metrics the
+model scored on it when it was made (``examples/train_shipped_models.py``). The test generates
+that set again with the simulated world, runs the planner, and compares.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from tableclean.learning.demo_dataset import DatasetWriter, DemoDataset, SplitConfig, SweepDemo, WipeDemo
+from tableclean.learning.planner import load
+from tableclean.learning.planner_evaluation import summary_metrics
+from tableclean.sim.sweep_demos import SWEEP_SETTINGS, make_sweep_demos
+from tableclean.sim.wipe_demos import generate_wipe_dataset
+
+MODELS = Path(__file__).parents[1] / "models"
+SHIPPED = ("gmm_small", "ddmp")
+
+
+def _record(name: str) -> dict[str, Any]:
+    return dict(json.loads((MODELS / f"{name}.json").read_text()))
+
+
+def _validation_set(record: dict[str, Any], folder: Path) -> DemoDataset[Any]:
+    spec = record["validation"]
+    path = folder / f"{spec['task']}_{spec['count']}_{spec['seed']}.h5"
+    if spec["task"] == "wipe":
+        generate_wipe_dataset(path, spec["count"], spec["seed"], workers=1, progress=False)
+        return DemoDataset(path, WipeDemo)
+    with DatasetWriter(path, SweepDemo, settings=SWEEP_SETTINGS, seed=spec["seed"]) as writer:
+        writer.append_batch(make_sweep_demos(spec["count"], spec["seed"]))
+        writer.finalise(SplitConfig(0.7, seed=spec["seed"]))
+    return DemoDataset(path, SweepDemo)
+
+
+def test_shipped_models_are_small_and_carry_their_settings() -> None:
+    total = 0
+    for name in SHIPPED:
+        record = _record(name)
+        checkpoint = MODELS / record["checkpoint"]
+        total += checkpoint.stat().st_size + (MODELS / f"{name}.json").stat().st_size
+        assert record["planner"] == load(checkpoint).kind
+        assert record["seed"] == record["train_config"]["seed"]
+        assert record["epochs"] == record["final_epoch"]["epoch"]
+        assert {"task", "count", "seed", "checksum", "settings", "train", "test"} <= set(record["dataset"])
+        assert any(key.startswith("train_") for key in record["metrics"])
+        assert any(key.startswith("test_") for key in record["metrics"])
+    assert total < 8 * 2**20, f"the shipped models take {total / 2**20:.1f} MiB"
+
+
+@pytest.mark.parametrize("name", SHIPPED)
+def test_shipped_model_reproduces_its_validation_metrics(name: str, tmp_path: Path) -> None:
+    record = _record(name)
+    planner = load(MODELS / record["checkpoint"])
+    measured = summary_metrics(planner, _validation_set(record, tmp_path), ("all",))
+    recorded = record["validation"]["metrics"]
+    assert set(measured) == set(recorded)
+    for key, value in recorded.items():
+        # the same seeded scenes and weights: equal up to float32 summation order
+        assert measured[key] == pytest.approx(value, rel=1e-3, abs=1e-4), key
+    # and the fresh scenes score like the data set's own test split (statistical tolerance)
+    test = record["metrics"]
+    if record["planner"] == "gmm":
+        assert abs(measured["all_mae_m"] - test["test_mae_m"]) < 0.015
+        assert np.isfinite(measured["all_distance_m"])
+    else:
+        for key in ("error_h_px", "error_v_px"):
+            assert abs(measured[f"all_{key}"] - test[f"test_{key}"]) < 3.0, key
+        assert measured["all_forcing_nrms_max"] < 2.0 * test["test_forcing_nrms_max"] + 0.02
