@@ -80,8 +80,12 @@ from tableclean.vision.virtual_camera import VIRTUAL_FRAME
 FloatArray = NDArray[np.float64]
 ImageU8 = NDArray[np.uint8]
 
+#: The shipped planners: ``models/`` of the source tree, found from any working folder
+#: with the editable install of ``make``; a plain install has none, and the commands
+#: then ask for ``--checkpoint``.
+SHIPPED_MODELS = Path(__file__).resolve().parents[1] / "models"
 #: The checkpoint ``tableclean clean`` uses when none is given.
-DEFAULT_GMM_CHECKPOINT = Path("models/gmm_small.pt")
+DEFAULT_GMM_CHECKPOINT = SHIPPED_MODELS / "gmm_small.pt"
 #: Robots ``tableclean clean`` runs on (paper 1 is the iCub's).
 CLEAN_ROBOTS = ("icub",)
 #: Tasks of a random scene: paper 1's two.

@@ -1,8 +1,8 @@
 """The ``tableclean`` command line.
 
 Commands:
-    demo: load both robots and place each tool on its table (the main job until
-        the end-to-end pipeline lands).
+    demo: the main job: load both robots and place each tool on its table, then run
+        paper 1's closed loop and paper 2's sweep with the shipped planners (models/).
     calibrate: compute the virtual camera's G correction (paper 1 eq. 4) from
         ArUco markers on the table, from a camera image or the simulated world.
     train: train the GMM planner (paper 1) or the Deep-DMP planner (paper 2) on a data set,
@@ -83,6 +83,19 @@ def _demo(args: argparse.Namespace) -> int:
             f"  error {r['position_error_mm']} mm, {r['orientation_error_rad']} rad "
             f"after {r['qp_steps']} placo QP steps; q = {r['q_deg']} deg"
         )
+    if args.placement_only:
+        return 0
+    # the closed loops with the shipped planners (models/), as a new user would run them
+    print(
+        f"\npaper 1 closed loop: tableclean clean --seed {args.seed} --reps {args.reps} (shipped GMM planner)"
+    )
+    clean_parser = argparse.ArgumentParser(prog="tableclean clean")
+    add_clean_arguments(clean_parser)
+    run_clean(clean_parser.parse_args(["--seed", str(args.seed), "--reps", str(args.reps)]))
+    print(f"\npaper 2 sweep: tableclean sweep --seed {args.seed} (shipped Deep-DMP planner)")
+    sweep_parser = argparse.ArgumentParser(prog="tableclean sweep")
+    add_sweep_arguments(sweep_parser)
+    run_sweep(sweep_parser.parse_args(["--seed", str(args.seed)]))
     return 0
 
 
@@ -453,10 +466,17 @@ def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``tableclean``."""
     parser = argparse.ArgumentParser(prog="tableclean", description=__doc__.splitlines()[0])
     commands = parser.add_subparsers(dest="command", required=True)
-    demo = commands.add_parser("demo", help="load both robots and place each tool on its table")
+    demo = commands.add_parser(
+        "demo", help="place both robots' tools, then clean and sweep with the shipped planners"
+    )
     demo.add_argument("--arms", nargs="+", choices=ARMS, default=list(ARMS), help="iCub arms to place")
     demo.add_argument("--height", type=float, default=-0.10, help="iCub table height h_t [m] (default -0.10)")
-    demo.add_argument("--json", action="store_true", help="print machine-readable JSON")
+    demo.add_argument("--json", action="store_true", help="print the placements as JSON (no closed loops)")
+    demo.add_argument(
+        "--placement-only", action="store_true", help="skip the closed loops with the shipped planners"
+    )
+    demo.add_argument("--seed", type=int, default=1, help="seed of the demo's scenes (default 1)")
+    demo.add_argument("--reps", type=_at_least(1), default=3, help="cleaning repetitions (default 3)")
     demo.set_defaults(run=_demo)
 
     cal = commands.add_parser(

@@ -37,7 +37,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from tableclean.cleaning_pipeline import load_planner_of_kind, planner_checkpoint_help
+from tableclean.cleaning_pipeline import SHIPPED_MODELS, load_planner_of_kind, planner_checkpoint_help
 from tableclean.control.trajectory_tracker import TrajectoryTracker
 from tableclean.errors import CheckpointError, OutOfReachError, SceneError, TrajectoryInputError
 from tableclean.learning.planner import Planner, PlanOptions
@@ -53,7 +53,7 @@ FloatArray = NDArray[np.float64]
 ImageU8 = NDArray[np.uint8]
 
 #: The checkpoint ``tableclean sweep`` uses when none is given.
-DEFAULT_DDMP_CHECKPOINT = Path("models/ddmp.pt")
+DEFAULT_DDMP_CHECKPOINT = SHIPPED_MODELS / "ddmp.pt"
 #: Temporal scaling accepted [-]: paper 2 tests x0.5 and x2; beyond [0.25, 4] the KUKA's
 #: velocity limits or the tracker's 1 s sample period bound it.
 TAU_RANGE = (0.25, 4.0)

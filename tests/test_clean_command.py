@@ -100,10 +100,14 @@ def test_sweep_prints_success_and_distance(capsys: pytest.CaptureFixture[str]) -
 def test_missing_default_checkpoint_says_how_to_make_one(
     command: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    monkeypatch.chdir(tmp_path)  # no models/ here
+    # a plain install has no models/ folder beside the package
+    from tableclean import cleaning_pipeline, sweep_pipeline
+
+    monkeypatch.setattr(cleaning_pipeline, "DEFAULT_GMM_CHECKPOINT", tmp_path / "models" / "gmm_small.pt")
+    monkeypatch.setattr(sweep_pipeline, "DEFAULT_DDMP_CHECKPOINT", tmp_path / "models" / "ddmp.pt")
     assert main([command]) == 2
     err = capsys.readouterr().err
-    assert f"tableclean {command}: error: the default checkpoint models/" in err
+    assert f"tableclean {command}: error: the default checkpoint {tmp_path / 'models'}" in err
     assert "tableclean train --planner" in err
 
 
