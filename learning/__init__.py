@@ -52,6 +52,15 @@ from tableclean.learning.gmm_planner import GmmNetwork, GmmPlanner, GmmPlannerCo
 from tableclean.learning.gmr import GmrResult, gaussian_mixture_regression, gaussian_mixture_regression_numpy
 from tableclean.learning.planner import DdmpOutputs, GmmOutputs, Planner, PlanOptions, PlanResult
 from tableclean.learning.planner import load as load_planner
+from tableclean.learning.planner_evaluation import (
+    DdmpEvaluation,
+    GmmEvaluation,
+    PositionAccuracy,
+    evaluate_ddmp,
+    evaluate_gmm,
+    forcing_nrms,
+    trajectory_mae,
+)
 from tableclean.learning.tp_dmp import TpDmp, TpDmpConfig
 from tableclean.learning.train import TrainConfig, TrainResult, train
 from tableclean.learning.trajectory_loss import GAMMA_PAPER, TrajectoryLoss, trajectory_loss
@@ -60,6 +69,7 @@ __all__ = [
     "GAMMA_PAPER",
     "PAPER_FACTOR",
     "DatasetWriter",
+    "DdmpEvaluation",
     "DdmpNetwork",
     "DdmpOutputs",
     "DdmpPlanner",
@@ -69,6 +79,7 @@ __all__ = [
     "DmpConfig",
     "DmpRollout",
     "GaussianMixture",
+    "GmmEvaluation",
     "GmmFactors",
     "GmmNetwork",
     "GmmOutputs",
@@ -79,6 +90,7 @@ __all__ = [
     "PlanOptions",
     "PlanResult",
     "Planner",
+    "PositionAccuracy",
     "SplitConfig",
     "SweepAugmentationConfig",
     "SweepAugmenter",
@@ -95,6 +107,9 @@ __all__ = [
     "WipeTorchDataset",
     "basis_forcing",
     "clock",
+    "evaluate_ddmp",
+    "evaluate_gmm",
+    "forcing_nrms",
     "forcing_targets",
     "gaussian_mixture_regression",
     "gaussian_mixture_regression_numpy",
@@ -107,5 +122,6 @@ __all__ = [
     "spatial_soft_argmax",
     "train",
     "trajectory_loss",
+    "trajectory_mae",
     "write_checkpoint",
 ]
