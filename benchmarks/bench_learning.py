@@ -39,16 +39,7 @@ from tableclean.learning import (
     trajectory_loss,
 )
 
-
-def median_ms(fn: Callable[[], object], repeats: int, warmup: int = 3) -> float:
-    for _ in range(warmup):
-        fn()
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - start)
-    return 1e3 * float(np.median(times))
+from timing import median_ms
 
 
 def once_ms(fn: Callable[[], object]) -> float:
@@ -66,7 +57,7 @@ def bench_gmr(rng: np.random.Generator) -> dict[str, float]:
     means_t = torch.as_tensor(means)
     chol_t = torch.linalg.cholesky(torch.as_tensor(covs))
     times_t = torch.as_tensor(times)
-    ours_ms = median_ms(lambda: gaussian_mixture_regression(means_t, chol_t, times_t), 20)
+    ours_ms = median_ms(lambda: gaussian_mixture_regression(means_t, chol_t, times_t), 20, warmup=3)
     ours = gaussian_mixture_regression(means_t, chol_t, times_t)
 
     priors = np.full(5, 0.2)
@@ -106,7 +97,7 @@ def bench_loss() -> dict[str, float]:
         trajectory_loss(target, gmr.means, gmr.covariances).total.mean().backward()
         outputs.grad = None
 
-    return {"gmr_loss_fwd_bwd_ms": median_ms(step, 50)}
+    return {"gmr_loss_fwd_bwd_ms": median_ms(step, 50, warmup=3)}
 
 
 def bench_dmp(rng: np.random.Generator) -> dict[str, float]:
@@ -126,7 +117,7 @@ def bench_dmp(rng: np.random.Generator) -> dict[str, float]:
         with torch.no_grad():
             rollout_torch(basis_forcing(weights_t, s, cfg), starts_t, goals_t, tau, dt, cfg)
 
-    ours_ms = median_ms(ours, 20)
+    ours_ms = median_ms(ours, 20, warmup=3)
 
     references = []
     for b in range(n_dmps):

@@ -23,8 +23,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import time
-from collections.abc import Callable
 from functools import partial
 
 import numpy as np
@@ -34,16 +32,7 @@ from tableclean.learning.ddmp_planner import DdmpPlanner
 from tableclean.learning.gmm_planner import GmmNetwork, GmmPlanner, GmmPlannerConfig
 from tableclean.learning.trajectory_loss import trajectory_loss
 
-
-def median_ms(fn: Callable[[], object], repeats: int, warmup: int = 3) -> float:
-    for _ in range(warmup):
-        fn()
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - start)
-    return 1e3 * float(np.median(times))
+from timing import median_ms
 
 
 def paths(count: int) -> np.ndarray:
@@ -89,12 +78,12 @@ def main() -> None:
         gmm.network.init_output_bias(paths(16))
         gmm.network.eval()
         virtual = rng.integers(0, 256, (240, 320, 3), dtype=np.uint8)
-        results[key] = median_ms(partial(gmm.plan, virtual), repeats)
+        results[key] = median_ms(partial(gmm.plan, virtual), repeats, warmup=3)
 
     ddmp = DdmpPlanner()
     ddmp.network.eval()
     camera = rng.integers(0, 256, (200, 200, 3), dtype=np.uint8)
-    results["ddmp_plan_ms"] = median_ms(lambda: ddmp.plan(camera), repeats)
+    results["ddmp_plan_ms"] = median_ms(lambda: ddmp.plan(camera), repeats, warmup=3)
 
     torch.set_num_threads(train_threads)
     steps = 3 if args.quick else 10

@@ -13,7 +13,6 @@
 from __future__ import annotations
 
 import json
-import time
 from collections.abc import Callable
 from functools import partial
 
@@ -21,6 +20,8 @@ import numpy as np
 
 from tableclean.control import ToolPlacer, place_tool
 from tableclean.robots import ICubArmModel, KukaLwrModel
+
+from timing import median_ms
 
 D = [0.3105, 0.0, 0.4, 0.0, 0.39, 0.0, 0.078]
 ALPHA = [np.pi / 2, -np.pi / 2, -np.pi / 2, np.pi / 2, np.pi / 2, -np.pi / 2, 0.0]
@@ -35,26 +36,22 @@ def numpy_dh(q: np.ndarray) -> np.ndarray:
     return T
 
 
-def median_seconds(fn: Callable[[], object], repeats: int) -> float:
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return float(np.median(times))
+def seconds_of(fn: Callable[[], object], repeats: int) -> float:
+    """Median wall time of ``fn()`` [s]."""
+    return median_ms(fn, repeats) / 1e3
 
 
 def main() -> None:
     kuka = KukaLwrModel()
     q = kuka.neutral()
-    fk = median_seconds(lambda: kuka.tool_pose(q), 2000)
-    fk_dh = median_seconds(lambda: numpy_dh(q), 2000)
+    fk = seconds_of(lambda: kuka.tool_pose(q), 2000)
+    fk_dh = seconds_of(lambda: numpy_dh(q), 2000)
 
     icub = ICubArmModel("right")
     placer = ToolPlacer(icub)
     grid = [np.array([x, y, -0.10]) for x, y in icub.workspace.reach_grid(5)]
-    reuse = [median_seconds(partial(placer.place, p), 3) for p in grid]
-    rebuild = [median_seconds(partial(place_tool, icub, p), 1) for p in grid[:5]]
+    reuse = [seconds_of(partial(placer.place, p), 3) for p in grid]
+    rebuild = [seconds_of(partial(place_tool, icub, p), 1) for p in grid[:5]]
     results = [placer.place(p) for p in grid]
     print(
         json.dumps(

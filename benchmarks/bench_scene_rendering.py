@@ -18,12 +18,12 @@ from __future__ import annotations
 
 import json
 import sys
-import time
-from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+
+from timing import median_ms
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from test_scene_rendering import CAMERA_ERRORS, calibrate_g, stain_scene
@@ -34,15 +34,6 @@ from tableclean.sim.scene import Lighting, RobotErrors
 from tableclean.sim.scene_rendering import SceneRenderer
 from tableclean.sim.segmentation_metrics import SegmentationMetrics, observe_virtual
 from tableclean.vision import PinholeCamera, VirtualCamera
-
-
-def median_ms(fn: Callable[[], object], repeats: int) -> float:
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return float(np.median(times)) * 1e3
 
 
 def mae(renderer: SceneRenderer, camera: VirtualCamera, q: np.ndarray) -> float:

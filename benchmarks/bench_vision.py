@@ -17,8 +17,6 @@
 from __future__ import annotations
 
 import json
-import time
-from collections.abc import Callable
 
 import cv2
 import numpy as np
@@ -27,16 +25,9 @@ from tableclean.robots import ICubArmModel
 from tableclean.sim import CalibrationWorld
 from tableclean.vision import VirtualCamera, apply_homography
 
+from timing import median_ms
+
 DEG = np.pi / 180
-
-
-def median_ms(fn: Callable[[], object], repeats: int) -> float:
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return float(np.median(times)) * 1e3
 
 
 def main() -> None:

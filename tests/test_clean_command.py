@@ -6,11 +6,12 @@ import json
 from pathlib import Path
 
 import pytest
-from tiny_planners import tiny_ddmp_checkpoint, tiny_gmm_checkpoint
 
 from tableclean.cleaning_pipeline import random_table_scene
 from tableclean.cli import main
 from tableclean.sim import save_scene
+
+from tiny_planners import tiny_ddmp_checkpoint, tiny_gmm_checkpoint
 
 REPETITION_FIELDS = {
     "repetition",

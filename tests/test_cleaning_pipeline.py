@@ -9,7 +9,6 @@ from typing import Any
 
 import numpy as np
 import pytest
-from tiny_planners import tiny_ddmp_checkpoint, tiny_gmm_checkpoint
 
 from tableclean.cleaning_pipeline import (
     CleanConfig,
@@ -36,6 +35,8 @@ from tableclean.robots import ICubArmModel
 from tableclean.sim import random_sweep_scene, save_scene
 from tableclean.sim.scene import RobotErrors
 from tableclean.vision.table_calibration import TableCalibration
+
+from tiny_planners import tiny_ddmp_checkpoint, tiny_gmm_checkpoint
 
 
 @pytest.fixture(scope="module")

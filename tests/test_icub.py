@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import ikin_reference as ik
 import numpy as np
 import pytest
 
@@ -12,6 +11,8 @@ from tableclean.errors import TableCleanError, UnknownArmError, UnknownFrameErro
 from tableclean.robots import ICubArmModel, icub_full_model
 from tableclean.robots.icub import arm_joint_names, icub_urdf
 from tableclean.robots.icub_eye_chain import V1_CAMERA_OFFSET_BOUND, V2_CAMERA_OFFSET_BOUND
+
+import ikin_reference as ik
 
 EYE_CHAIN_JOINTS = (
     "torso_pitch",

@@ -4,12 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from wipe_paths import circle
 
 from tableclean.control import TrajectoryTracker, check_joint_trajectory
 from tableclean.control.offline_ik import casadi_frame_pose, solve_offline_ik
 from tableclean.errors import TrajectoryInputError
 from tableclean.robots import ICubArmModel, KukaLwrModel
+
+from wipe_paths import circle
 
 ICUB = ICubArmModel("right")
 

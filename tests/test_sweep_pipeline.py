@@ -7,7 +7,6 @@ from typing import Any
 
 import numpy as np
 import pytest
-from tiny_planners import tiny_ddmp_checkpoint, tiny_gmm_checkpoint
 
 from tableclean.errors import CheckpointError, OutOfReachError, SceneError, TrajectoryInputError
 from tableclean.learning.planner import Planner, load
@@ -22,6 +21,8 @@ from tableclean.sweep_pipeline import (
     random_sweep_start,
     write_sweep_outputs,
 )
+
+from tiny_planners import tiny_ddmp_checkpoint, tiny_gmm_checkpoint
 
 
 @pytest.fixture(scope="module")

@@ -8,11 +8,12 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from wipe_paths import circle, zigzag
 
 from tableclean.control import SpongeContact, TrackerConfig, TrajectoryTracker
 from tableclean.errors import OutOfReachError, TableCleanError, TrajectoryInputError
 from tableclean.robots import ICubArmModel, KukaLwrModel
+
+from wipe_paths import circle, zigzag
 
 ROBOTS = {"right": ICubArmModel("right"), "left": ICubArmModel("left"), "kuka": KukaLwrModel()}
 TRACKERS = {name: TrajectoryTracker(robot) for name, robot in ROBOTS.items()}
