@@ -23,7 +23,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(VENV)/bin/tableclean demo
+	OPENBLAS_NUM_THREADS=1 $(VENV)/bin/tableclean demo
 
 test: lint typecheck pytest
 
