@@ -418,8 +418,11 @@ class TableScene:
 
     @property
     def corner_o(self) -> Point2:
-        """The lentils' target o (paper 1 eq. 9): the table corner of largest x and largest y [m]."""
-        return (self.table.x_range[1], self.table.y_range[1])
+        """The lentils' target o (paper 1 eq. 9) [m]: the table corner nearest the robot (largest x)
+        on the arm's side, largest y for the right arm (the virtual image's bottom right) and
+        smallest y for the left arm (its mirror image, as the left arm's scenes are)."""
+        y = self.table.y_range[1] if self.arm == "right" else self.table.y_range[0]
+        return (self.table.x_range[1], y)
 
     @property
     def strokes(self) -> tuple[MarkerStroke, ...]:
@@ -432,7 +435,9 @@ class TableScene:
         return tuple(d for d in self.dirt if isinstance(d, LentilSet))
 
 
-TRASH_SHAPES = ("disc", "box", "triangle")
+#: Trash shapes: the training sets use the first three; "star" is the unseen object of
+#: ``tableclean experiment paper2`` (paper 2, Fig. 10).
+TRASH_SHAPES = ("disc", "box", "triangle", "star")
 
 
 @dataclass(frozen=True)
@@ -441,7 +446,8 @@ class TrashObject:
 
     Attributes:
         shape: ``"disc"`` (an ellipse of diameters ``size``; equal for a round disc), ``"box"``
-            (a rectangle) or ``"triangle"`` (isosceles, apex on its +x axis, base along y).
+            (a rectangle), ``"triangle"`` (isosceles, apex on its +x axis, base along y) or
+            ``"star"`` (five tips on the ellipse of diameters ``size``, one on its +x axis).
         size: (extent along its own x axis, extent along y) [m], each in [1 cm, 20 cm].
         position: (x, y) of its centre on the table [m].
         color: RGB, 0-255.

@@ -65,6 +65,8 @@ class SegmentedMetrics(NamedTuple):
         lentil_centroid: (2,) centroid (x, y) of the pixels segmented as lentils [m]; NaN if none.
         lentil_area: the area segmented as lentils [m^2].
         segmentation: the segmenter's full result (masks, table colour).
+        marker_points: (N, 2) table points (x, y) [m] of the pixels segmented as marker ink.
+        lentil_points: (M, 2) table points (x, y) [m] of the pixels segmented as lentils.
     """
 
     m1: float
@@ -74,6 +76,8 @@ class SegmentedMetrics(NamedTuple):
     lentil_centroid: FloatArray
     lentil_area: float
     segmentation: DirtSegmentation
+    marker_points: FloatArray
+    lentil_points: FloatArray
 
 
 class MetricsComparison(NamedTuple):
@@ -166,8 +170,11 @@ class SegmentationMetrics:
                 "check that the stain is in view and contrasts with the table"
             )
 
-    def _segment(self, image: NDArray[np.uint8]) -> tuple[DirtSegmentation, float, float, FloatArray]:
-        """Segment and split into (result, marker area [m^2], lentil area [m^2], lentil centroid)."""
+    def _segment(
+        self, image: NDArray[np.uint8]
+    ) -> tuple[DirtSegmentation, float, float, FloatArray, FloatArray, FloatArray]:
+        """Segment and split into (result, marker area [m^2], lentil area [m^2], lentil centroid,
+        marker points, lentil points)."""
         if not isinstance(image, np.ndarray) or image.dtype != np.uint8 or image.ndim != 3:
             raise ImageFormatError("the virtual image must be an (H, W, 3) uint8 RGB array")
         frame = self.segmenter.frame
@@ -196,6 +203,8 @@ class SegmentationMetrics:
             is_lentil = self._kinds[np.argmin(residual, axis=1)] == 1
         else:
             is_lentil = np.full(len(rows), bool(self.scene.lentil_sets) and not self.scene.strokes)
+        points = np.asarray(frame.pixels_to_table(np.column_stack([cols, rows])), dtype=float).reshape(-1, 2)
+        marker_points = points[~is_lentil] if self.scene.strokes else points[:0]
         marker_area = float((~is_lentil).sum()) * px_area if self.scene.strokes else 0.0
         lentil_area = float(is_lentil.sum()) * px_area
         if is_lentil.any():
@@ -203,7 +212,7 @@ class SegmentationMetrics:
             centroid = np.asarray(frame.pixels_to_table(centre_px), dtype=float)
         else:
             centroid = np.full(2, math.nan)
-        return result, marker_area, lentil_area, centroid
+        return result, marker_area, lentil_area, centroid, marker_points, points[is_lentil]
 
     def measure(self, image: NDArray[np.uint8]) -> SegmentedMetrics:
         """m1 and m2 of one (G-corrected) virtual image of the scene.
@@ -215,14 +224,24 @@ class SegmentationMetrics:
         Raises:
             ImageFormatError: not a (240, 320, 3) uint8 image, or no table pixel in view.
         """
-        result, marker_area, lentil_area, centroid = self._segment(image)
+        result, marker_area, lentil_area, centroid, marker_points, lentil_points = self._segment(image)
         m1 = m1_percent(self.initial_marker_area, marker_area) if self.scene.strokes else math.nan
         m2 = (
             m2_distance(centroid, self.scene.corner_o)
             if self.scene.lentil_sets and np.isfinite(centroid).all()
             else math.nan
         )
-        return SegmentedMetrics(m1, marker_area, self.initial_marker_area, m2, centroid, lentil_area, result)
+        return SegmentedMetrics(
+            m1,
+            marker_area,
+            self.initial_marker_area,
+            m2,
+            centroid,
+            lentil_area,
+            result,
+            marker_points,
+            lentil_points,
+        )
 
 
 def observe_virtual(

@@ -47,7 +47,7 @@ import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import Any, NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import NDArray
@@ -90,6 +90,18 @@ DEFAULT_GMM_CHECKPOINT = SHIPPED_MODELS / "gmm_small.pt"
 CLEAN_ROBOTS = ("icub",)
 #: Tasks of a random scene: paper 1's two.
 CLEAN_TASKS = ("marker", "lentils")
+
+
+@runtime_checkable
+class PathPlanner(Protocol):
+    """A non-learned planner the closed loop can run instead of a GMM planner
+    (e.g. :class:`~tableclean.scripted_baseline.ScriptedBaseline`)."""
+
+    name: str
+
+    def plan_path(self, image: ImageU8) -> FloatArray:
+        """The (200, 2) path (x, y) [m] in frame O for a (240, 320, 3) uint8 virtual image."""
+        ...
 
 
 def planner_checkpoint_help(kind: str) -> str:
@@ -138,7 +150,9 @@ class CleanConfig:
 
     Attributes:
         repetitions: cleaning repetitions, >= 1 (paper 1 runs 5).
-        eye: the camera the robot looks with (paper 1: the right eye).
+        eye: the camera the robot looks with; None (the default) takes the eye that mirrors the
+            planner's set-up onto the arm (:meth:`eye_for`): paper 1's right eye for the right
+            arm, the left eye for the left arm.
         wipe_speed: mean sponge speed the planned path is timed at [m/s]; 0.12 m/s, the
             middle of the teacher's 10-18 cm/s, so the tracker sees demo-like speeds.
         min_duration: shortest wipe [s]; 2 s keeps a short path gentle.
@@ -146,15 +160,28 @@ class CleanConfig:
         calibration_views: simulated views of the marked table G is fitted on (when no
             calibration file is given); 3, as the data sets do.
         calibration_seed: seed of that marked table and its views.
+        planner_arm: the arm whose demonstrations the planner learned from (paper 1: the
+            right). Another arm plans through the sagittal mirror: the iCub's arms are
+            mirror images (to 4e-16 m), so the virtual image is mirrored (y -> -y,
+            :meth:`~tableclean.vision.VirtualImageFrame.mirror_image`), planned, and the path
+            mirrored back. Each arm keeps its own kinematic errors, which its own G corrects.
     """
 
     repetitions: int = 5
-    eye: str = "right"
+    eye: str | None = None
     wipe_speed: float = 0.12
     min_duration: float = 2.0
     max_duration: float = 12.0
     calibration_views: int = 3
     calibration_seed: int = 0
+    planner_arm: str = "right"
+
+    def eye_for(self, arm: str) -> str:
+        """The camera used with ``arm``: :attr:`eye`, or if None the planner's right eye mirrored
+        with the arm (the planner learned from the right eye, paper 1)."""
+        if self.eye is not None:
+            return self.eye
+        return "right" if arm == self.planner_arm else "left"
 
     def __post_init__(self) -> None:
         if (
@@ -163,7 +190,9 @@ class CleanConfig:
             or self.repetitions < 1
         ):
             raise TrajectoryInputError(f"repetitions must be an integer >= 1; got {self.repetitions!r}")
-        if self.eye not in ARMS:
+        if self.planner_arm not in ARMS:
+            raise UnknownArmError(f"planner_arm must be one of {', '.join(ARMS)}; got {self.planner_arm!r}")
+        if self.eye is not None and self.eye not in ARMS:
             raise UnknownArmError(f"eye must be one of {', '.join(ARMS)}; got {self.eye!r}")
         if not (math.isfinite(self.wipe_speed) and 0.01 <= self.wipe_speed <= 0.5):
             raise TrajectoryInputError(f"wipe_speed must be in [0.01, 0.5] m/s; got {self.wipe_speed!r}")
@@ -411,7 +440,7 @@ class CleaningPipeline:
 
     Args:
         scene: the iCub table scene; it fixes the arm and the table height h_t.
-        planner: a GMM planner (paper 1).
+        planner: a GMM planner (paper 1), or a :class:`PathPlanner` (the scripted baseline).
         calibration: the G correction; None computes it first (:func:`calibrate_scene`).
         config: repetitions, camera, wipe timing.
         robot: ``"icub"``, the only robot of paper 1.
@@ -428,7 +457,7 @@ class CleaningPipeline:
     def __init__(
         self,
         scene: TableScene,
-        planner: Planner[Any],
+        planner: Planner[Any] | PathPlanner,
         calibration: TableCalibration | None = None,
         config: CleanConfig | None = None,
         *,
@@ -448,12 +477,13 @@ class CleaningPipeline:
                 f"the scene is laid out for the {scene.arm} arm (its dirt lies in that arm's reach); "
                 f"got --arm {arm}. Use --arm {scene.arm}, or a scene of the {arm} arm"
             )
-        if planner.kind != "gmm":
+        if not isinstance(planner, PathPlanner) and planner.kind != "gmm":
             raise CheckpointError(
                 f"the closed loop needs a gmm planner; got a {planner.kind} planner. "
                 f"To get one, {planner_checkpoint_help('gmm')}"
             )
         self.config = config or CleanConfig()
+        self.eye = self.config.eye_for(scene.arm)
         self.scene = scene
         self.table_height = check_table_height(scene.table.height)
         self.planner = planner
@@ -464,12 +494,17 @@ class CleaningPipeline:
         if calibration is None:
             cfg = self.config
             calibration = calibrate_scene(
-                self.robot, scene, cfg.eye, cfg.calibration_views, cfg.calibration_seed
+                self.robot, scene, self.eye, cfg.calibration_views, cfg.calibration_seed
             )
-        elif calibration.arm != scene.arm or abs(calibration.table_height - self.table_height) > 1e-6:
+        elif (
+            calibration.arm != scene.arm
+            or calibration.eye != self.eye
+            or abs(calibration.table_height - self.table_height) > 1e-6
+        ):
             raise CalibrationFileError(
-                f"the calibration is for the {calibration.arm} arm at h_t = {calibration.table_height:g} m; "
-                f"the scene needs the {scene.arm} arm at {self.table_height:g} m"
+                f"the calibration is for the {calibration.arm} arm and {calibration.eye} eye at h_t = "
+                f"{calibration.table_height:g} m; the scene needs the {scene.arm} arm and {self.eye} eye "
+                f"at {self.table_height:g} m"
             )
         self.calibration = calibration
         self.virtual = calibration.virtual_camera(self.robot)
@@ -488,13 +523,22 @@ class CleaningPipeline:
 
     def _observe(self) -> ImageU8:
         """The warped robot image of the world now, at the home posture."""
-        raw = self.renderer.robot_image(self.q_home, self.world, eye=self.config.eye, rng=self._rng)
+        raw = self.renderer.robot_image(self.q_home, self.world, eye=self.eye, rng=self._rng)
         return self.virtual.warp(raw, self.q_home)
 
     def _duration(self, path: FloatArray) -> float:
         cfg = self.config
         length = float(np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1)))
         return float(np.clip(length / cfg.wipe_speed, cfg.min_duration, cfg.max_duration))
+
+    def plan(self, image: ImageU8) -> FloatArray:
+        """The planner's (200, 2) path (x, y) [m] for a virtual image, mirrored for the other arm."""
+        if isinstance(self.planner, PathPlanner):
+            return np.asarray(self.planner.plan_path(image), dtype=float)
+        mirrored = self.scene.arm != self.config.planner_arm
+        seen = VIRTUAL_FRAME.mirror_image(image) if mirrored else image
+        planned = np.asarray(self.planner.plan(seen).trajectory, dtype=float)
+        return planned * np.array([1.0, -1.0]) if mirrored else planned
 
     def repetition(self) -> Repetition:
         """Run the next repetition on the current world (see the module docstring).
@@ -505,7 +549,7 @@ class CleaningPipeline:
         """
         start = time.perf_counter()
         image = self.image
-        planned = np.asarray(self.planner.plan(image).trajectory, dtype=float)
+        planned = self.plan(image)
         duration = self._duration(planned)
         height = check_table_height(model_table_height(self.calibration, planned))
         with warnings.catch_warnings():
@@ -734,7 +778,8 @@ def run_clean(args: argparse.Namespace) -> int:
     check_table_height(scene.table.height)
     planner = load_gmm_planner(args.checkpoint)
     config = CleanConfig(repetitions=args.reps)
-    calibration = load_calibration(args.calibration, scene, config.eye) if args.calibration else None
+    eye = config.eye_for(scene.arm)
+    calibration = load_calibration(args.calibration, scene, eye) if args.calibration else None
     pipeline = CleaningPipeline(scene, planner, calibration, config, robot=args.robot, arm=args.arm)
     calibration_source = args.calibration or "computed from the simulated marked table"
     outputs: list[str] = []

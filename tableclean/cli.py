@@ -28,6 +28,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from tableclean.cleaning_experiment import add_experiment_paper1_arguments, run_experiment_paper1
 from tableclean.cleaning_pipeline import add_clean_arguments, run_clean
 from tableclean.control import ToolPlacer
 from tableclean.errors import (
@@ -597,6 +598,23 @@ def build_parser() -> argparse.ArgumentParser:
     )
     add_sweep_arguments(sweep)
     sweep.set_defaults(run=run_sweep)
+
+    experiment = commands.add_parser(
+        "experiment",
+        help="reproduce a paper's experiments in simulation (paper1: iCub cleaning, paper2: KUKA sweeping)",
+    )
+    papers = experiment.add_subparsers(dest="paper", required=True)
+    paper1 = papers.add_parser(
+        "paper1",
+        help="paper 1 IV-B: 15 marker and 15 lentil experiments, left arm, 5 repetitions, with baseline",
+        description="Paper 1's protocol: 5 marker and 5 lentil scenes at each table height (-5, -10, -15 cm) "
+        "cleaned with the LEFT arm by the planner trained on right-arm demonstrations (G re-calibrated for "
+        "the left arm at each height), 5 repetitions each; the same scenes cleaned by a segment-then-script "
+        "baseline, and both again with distractors (Fig. 11). Writes report.md (the table beside paper 1's "
+        "numbers), results.json and figures like Figs. 7-11 into --out.",
+    )
+    add_experiment_paper1_arguments(paper1)
+    paper1.set_defaults(run=run_experiment_paper1)
     return parser
 
 

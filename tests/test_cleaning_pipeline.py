@@ -166,3 +166,25 @@ def test_calibration_of_another_height_is_refused(
     other = replace(pipeline.scene, table=replace(pipeline.scene.table, height=-0.05))
     with pytest.raises(CalibrationFileError, match="one height only"):
         load_calibration(path, other)
+
+
+def test_the_other_arm_plans_through_the_sagittal_mirror(planner: Planner[Any]) -> None:
+    from tableclean.vision.virtual_camera import VIRTUAL_FRAME
+
+    pipeline = CleaningPipeline(random_table_scene(3, "marker", "left", -0.10), planner)
+    assert pipeline.eye == "left"  # the planner's right eye, mirrored with the arm
+    image = pipeline.image
+    expected = np.asarray(planner.plan(VIRTUAL_FRAME.mirror_image(image)).trajectory) * [1.0, -1.0]
+    np.testing.assert_allclose(pipeline.plan(image), expected, atol=1e-9)
+    same_arm = CleaningPipeline(
+        random_table_scene(3, "marker", "left", -0.10), planner, config=CleanConfig(planner_arm="left")
+    )
+    np.testing.assert_allclose(same_arm.plan(image), np.asarray(planner.plan(image).trajectory), atol=1e-9)
+
+
+def test_eye_for_mirrors_the_planner_eye_unless_one_is_given() -> None:
+    assert CleanConfig().eye_for("right") == "right"
+    assert CleanConfig().eye_for("left") == "left"
+    assert CleanConfig(eye="right").eye_for("left") == "right"
+    with pytest.raises(UnknownArmError, match="planner_arm"):
+        CleanConfig(planner_arm="middle")

@@ -270,3 +270,9 @@ def test_any_valid_stroke_scene_round_trips_exactly(
 ) -> None:
     scene = TableScene(dirt=(MarkerStroke(tuple(points), width, color),), seed=seed)
     assert scene_from_json(scene_to_json(scene)) == scene
+
+
+def test_corner_o_of_the_left_arm_is_the_mirror_corner() -> None:
+    from dataclasses import replace
+
+    assert replace(table_scene(), arm="left").corner_o == pytest.approx((-0.05, -0.25))

@@ -116,3 +116,16 @@ def test_wrong_image_is_rejected_before_warping(left: ICubArmModel) -> None:
 def test_singular_correction_is_rejected(left: ICubArmModel) -> None:
     with pytest.raises(CalibrationError, match="invertible"):
         VirtualCamera(left, G=np.zeros((3, 3)))
+
+
+def test_mirror_image_maps_each_table_point_to_its_sagittal_mirror() -> None:
+    image = np.zeros((240, 320, 3), np.uint8)
+    points = np.array([[-0.30, 0.12], [-0.42, 0.031], [-0.21, 0.2]])
+    for col, row in np.round(VIRTUAL_FRAME.table_to_pixels(points)).astype(int):
+        image[row, col] = (255, 120, 30)
+    mirrored = VIRTUAL_FRAME.mirror_image(image)
+    for col, row in np.round(VIRTUAL_FRAME.table_to_pixels(points * [1.0, -1.0])).astype(int):
+        np.testing.assert_array_equal(mirrored[row, col], (255, 120, 30))
+    assert mirrored.sum() == image.sum()  # nothing blurred: whole-pixel mirror
+    twice = VIRTUAL_FRAME.mirror_image(mirrored)
+    np.testing.assert_array_equal(twice[:, 1:], image[:, 1:])  # column 0's mirror lies outside

@@ -84,6 +84,33 @@ class VirtualImageFrame:
         h = self.pixels_per_metre
         return np.stack([pix[..., 1] / h - self.x_offset, pix[..., 0] / h - self.y_offset], axis=-1)
 
+    def mirror_image(self, image: NDArray[np.uint8]) -> NDArray[np.uint8]:
+        """The virtual image of the table mirrored across the robot's sagittal plane (y -> -y).
+
+        Column u [px] of the result shows what column 2 u0 - u shows in ``image``, u0 =
+        ``y_offset * pixels_per_metre`` the column of y = 0, so table points keep eq. 3
+        exactly (``np.fliplr`` would shift them by one pixel). Columns whose mirror falls
+        outside the image repeat the edge.
+
+        Args:
+            image: (height, width, C) or (height, width) virtual image.
+
+        Returns:
+            The mirrored image, same shape and dtype.
+        """
+        u0 = self.y_offset * self.pixels_per_metre
+        cols = np.arange(self.width, dtype=np.float32)
+        map_x = np.broadcast_to(np.float32(2.0 * u0) - cols, (self.height, self.width))
+        map_y = np.broadcast_to(np.arange(self.height, dtype=np.float32)[:, None], (self.height, self.width))
+        mirrored = cv2.remap(
+            np.ascontiguousarray(image),
+            np.ascontiguousarray(map_x),
+            np.ascontiguousarray(map_y),
+            cv2.INTER_LINEAR,
+            borderMode=cv2.BORDER_REPLICATE,
+        )
+        return mirrored.reshape(image.shape).astype(image.dtype, copy=False)
+
     def pixel_grid(self) -> FloatArray:
         """(height, width, 2) the (column, row) of every virtual pixel centre [px]."""
         cols, rows = np.meshgrid(np.arange(self.width, dtype=float), np.arange(self.height, dtype=float))

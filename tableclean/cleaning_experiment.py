@@ -1,0 +1,669 @@
+"""Paper 1's experiments (section IV-B) in simulation: ``tableclean experiment paper1``.
+
+The protocol, as the paper ran it on the iCub:
+
+- 15 marker-scribble and 15 lentil experiments, 5 at each table height h_t = -5, -10
+  and -15 cm (:data:`PAPER1_HEIGHTS`);
+- with the LEFT arm, although the planner learned from right-arm demonstrations; G is
+  re-calibrated for the left arm at each height (the two arms' kinematic errors differ),
+  and the right-arm planner serves the left arm through the sagittal mirror
+  (:attr:`~tableclean.cleaning_pipeline.CleanConfig.planner_arm`);
+- 5 repetitions each, with no human intervention (:class:`~tableclean.cleaning_pipeline.CleaningPipeline`).
+
+Beside the learned planner, every scene is also cleaned by the non-learned baseline
+(:class:`~tableclean.scripted_baseline.ScriptedBaseline`: segment, then script), and both
+run again with distractors (paper 1, Fig. 11): an eraser on the table and a red shirt at
+the view's far edge.
+
+Scores per repetition: m1 (eq. 8, marker area left [%]) and m2 (eq. 9, lentil centroid to
+corner o [m]), each by segmentation of the virtual image as the paper measured them, and
+from the simulator's ground truth (m1 ink-weighted: faint ink the segmentation misses
+still counts). The outputs are figures like paper 1 Figs. 7-11, a markdown report beside
+the paper's numbers and a JSON of every value.
+
+**Geometry.** Corner o lies 15 cm in front of the band the hand reaches (x up to
+:data:`~tableclean.robots.icub.ICUB_REACH_X` [1] = -0.20 m against the table edge at -0.05 m):
+lentils pushed by the sponge stop about a half sponge depth beyond the band, so m2 cannot
+fall much below :func:`lentil_distance_floor` (0.13 m at the reach band's corner).
+"""
+
+from __future__ import annotations
+
+import argparse
+import io
+import json
+import math
+import time
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+from tqdm import tqdm
+
+from tableclean.cleaning_pipeline import (
+    DEFAULT_GMM_CHECKPOINT,
+    CleanConfig,
+    CleaningPipeline,
+    CleaningRun,
+    PathPlanner,
+    calibrate_scene,
+    load_planner_of_kind,
+    path_overlay,
+    random_table_scene,
+)
+from tableclean.errors import SceneError, TrajectoryInputError, UnknownArmError
+from tableclean.learning.planner import Planner
+from tableclean.robots.icub import ARMS, ICUB_REACH_X, ICUB_REACH_Y, ICubArmModel
+from tableclean.scripted_baseline import ScriptedBaseline
+from tableclean.sim.scene import Distractor, TableScene
+from tableclean.sim.scene_generators import DISTRACTOR_COLORS
+from tableclean.sim.wipe_teacher import TeacherConfig, demonstrate
+from tableclean.vision.atomic_files import write_bytes_atomic, write_text_atomic
+from tableclean.vision.table_calibration import TableCalibration
+from tableclean.vision.virtual_camera import VIRTUAL_FRAME
+
+FloatArray = NDArray[np.float64]
+ImageU8 = NDArray[np.uint8]
+
+#: Paper 1's test table heights h_t [m].
+PAPER1_HEIGHTS = (-0.05, -0.10, -0.15)
+#: The tasks, in the order of the paper.
+TASKS = ("marker", "lentils")
+#: Planners compared: the learned GMM planner and the segment-then-script baseline.
+PLANNERS = ("learned", "baseline")
+#: Conditions: the scenes as drawn, and with the Fig. 11 distractors added.
+CONDITIONS = ("plain", "distractors")
+#: Paper 1's results, section IV-B: the area left after 5 repetitions [%] and the lentils'
+#: distance to corner o [m], each mean +- std over its 15 experiments.
+PAPER1_RESULTS = {"marker": (20.0, 15.0), "lentils": (0.115, 0.05)}
+#: The issue's targets: marker area left under 10 %, lentils under 0.06 m, after 5 repetitions.
+TARGETS = {"marker": 10.0, "lentils": 0.06}
+#: Offset of the scene seeds from the experiment seed, so they differ from the data sets' seeds.
+SCENE_SEED_OFFSET = 50_000
+#: Half the sponge's depth [m]: how far beyond the hand the lentils it pushes lie (sponge 6 x 4 cm).
+SPONGE_HALF_DEPTH = TeacherConfig().sponge_depth / 2
+
+
+def lentil_distance_floor(arm: str, corner: tuple[float, float]) -> float:
+    """The smallest m2 [m] the sponge can push a lentil to: from corner o to the reach band's
+    nearest corner, moved a half sponge depth toward o (the lentils ride ahead of the sponge)."""
+    (_, x_hi), (y_lo, y_hi) = ICUB_REACH_X, ICUB_REACH_Y[arm]
+    reach = np.array([x_hi + SPONGE_HALF_DEPTH, y_hi if corner[1] > 0 else y_lo])
+    return float(np.linalg.norm(reach - np.asarray(corner, dtype=float)))
+
+
+@dataclass(frozen=True)
+class Paper1Config:
+    """What ``tableclean experiment paper1`` runs.
+
+    Attributes:
+        scenes_per_height: experiments per task and table height (paper 1: 5, so 15 per task).
+        repetitions: cleaning repetitions per experiment (paper 1: 5).
+        heights: table heights h_t [m] (paper 1: -0.05, -0.10, -0.15).
+        tasks: ``"marker"`` and/or ``"lentils"``.
+        arm: the arm that cleans (paper 1: left, after right-arm training).
+        planner_arm: the arm of the planner's demonstrations (paper 1: right).
+        seed: the experiment's seed; scene k of height j has seed
+            ``SCENE_SEED_OFFSET + seed * 1000 + 100 * j + k``.
+        baseline: also run the segment-then-script baseline.
+        distractors: also run the Fig. 11 distractor test.
+    """
+
+    scenes_per_height: int = 5
+    repetitions: int = 5
+    heights: tuple[float, ...] = PAPER1_HEIGHTS
+    tasks: tuple[str, ...] = TASKS
+    arm: str = "left"
+    planner_arm: str = "right"
+    seed: int = 0
+    baseline: bool = True
+    distractors: bool = True
+
+    def __post_init__(self) -> None:
+        for name in ("scenes_per_height", "repetitions"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= 100:
+                raise TrajectoryInputError(f"{name} must be an integer in [1, 100]; got {value!r}")
+        if not self.heights or not self.tasks:
+            raise TrajectoryInputError("give at least one table height and one task")
+        unknown = [t for t in self.tasks if t not in TASKS]
+        if unknown:
+            raise SceneError("task", f"expected tasks among {', '.join(TASKS)}; got {unknown}")
+        for arm in (self.arm, self.planner_arm):
+            if arm not in ARMS:
+                raise UnknownArmError(f"arm must be one of {', '.join(ARMS)}; got {arm!r}")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or not 0 <= self.seed < 10**6:
+            raise TrajectoryInputError(f"seed must be an integer in [0, 1e6); got {self.seed!r}")
+
+    def scene_seed(self, height_index: int, scene_index: int) -> int:
+        """The seed of scene ``scene_index`` at height number ``height_index``."""
+        return SCENE_SEED_OFFSET + self.seed * 1000 + 100 * height_index + scene_index
+
+
+class Experiment(NamedTuple):
+    """One experiment: one planner cleaning one scene for the configured repetitions.
+
+    Attributes:
+        task: ``"marker"`` or ``"lentils"``.
+        height: table height h_t [m].
+        scene_seed: the scene's seed.
+        planner: ``"learned"`` or ``"baseline"``.
+        condition: ``"plain"`` or ``"distractors"``.
+        segmented: (R + 1,) m1 [%] or m2 [m] by segmentation, before cleaning then after each
+            repetition.
+        truth: (R + 1,) the same from the ground truth (m1 ink-weighted).
+        force_range: (min, max) contact force over all repetitions [N].
+        clipped_points: planned points moved into the reach band, over all repetitions.
+        seconds: wall time of the experiment [s].
+        run: the closed-loop run (paths and images, for the figures).
+    """
+
+    task: str
+    height: float
+    scene_seed: int
+    planner: str
+    condition: str
+    segmented: FloatArray
+    truth: FloatArray
+    force_range: tuple[float, float]
+    clipped_points: int
+    seconds: float
+    run: CleaningRun
+
+    @property
+    def final(self) -> float:
+        """The ground-truth score after the last repetition."""
+        return float(self.truth[-1])
+
+    def summary(self) -> dict[str, Any]:
+        """The scalar record (no images or paths), JSON-ready (NaN as None)."""
+
+        def values(x: FloatArray) -> list[float | None]:
+            return [None if not math.isfinite(v) else round(float(v), 5) for v in x]
+
+        return {
+            "task": self.task,
+            "table_height_m": self.height,
+            "scene_seed": self.scene_seed,
+            "planner": self.planner,
+            "condition": self.condition,
+            "segmented": values(self.segmented),
+            "truth": values(self.truth),
+            "force_range_n": [round(f, 2) if math.isfinite(f) else None for f in self.force_range],
+            "clipped_points": self.clipped_points,
+            "seconds": round(self.seconds, 3),
+        }
+
+
+def with_distractors(scene: TableScene, seed: int) -> TableScene:
+    """The scene with paper 1's Fig. 11 distractors: an eraser on the table, in the other arm's
+    half (7 cm or more from the dirt), and a red shirt beyond the table's far edge, in view."""
+    rng = np.random.default_rng(seed)
+    side = -1.0 if scene.arm == "right" else 1.0  # the other arm's half
+    eraser = Distractor(
+        "rectangle",
+        (float(rng.uniform(-0.42, -0.22)), side * float(rng.uniform(0.10, 0.20))),
+        (0.05, 0.02),
+        DISTRACTOR_COLORS[0],
+        float(rng.uniform(-math.pi / 2, math.pi / 2)),
+    )
+    shirt = Distractor(
+        "ellipse",
+        (float(rng.uniform(-0.82, -0.75)), float(rng.uniform(-0.15, 0.15))),
+        (0.3, 0.45),
+        DISTRACTOR_COLORS[1],
+        float(rng.uniform(-0.3, 0.3)),
+    )
+    return replace(scene, distractors=(eraser, shirt))
+
+
+def _scores(run: CleaningRun) -> tuple[FloatArray, FloatArray]:
+    reps = run.repetitions
+    if run.task == "marker":
+        segmented = [100.0, *(r.m1_segmented for r in reps)]
+        truth = [100.0, *(r.m1_true for r in reps)]
+    else:
+        segmented = [run.initial_m2_segmented, *(r.m2_segmented for r in reps)]
+        truth = [run.initial_m2_true, *(r.m2_true for r in reps)]
+    return np.asarray(segmented, dtype=float), np.asarray(truth, dtype=float)
+
+
+def run_experiment(
+    scene: TableScene,
+    planner: Planner[Any] | PathPlanner,
+    calibration: TableCalibration,
+    clean: CleanConfig,
+    *,
+    planner_name: str,
+    condition: str,
+) -> Experiment:
+    """Clean one scene with one planner and score every repetition."""
+    start = time.perf_counter()
+    run = CleaningPipeline(scene, planner, calibration, clean).run("computed per height")
+    segmented, truth = _scores(run)
+    low = [r.force_min for r in run.repetitions if math.isfinite(r.force_min)]
+    high = [r.force_max for r in run.repetitions if math.isfinite(r.force_max)]
+    return Experiment(
+        task=run.task,
+        height=scene.table.height,
+        scene_seed=scene.seed,
+        planner=planner_name,
+        condition=condition,
+        segmented=segmented,
+        truth=truth,
+        force_range=(min(low, default=math.nan), max(high, default=math.nan)),
+        clipped_points=sum(r.n_clipped for r in run.repetitions),
+        seconds=time.perf_counter() - start,
+        run=run,
+    )
+
+
+class Paper1Results(NamedTuple):
+    """All experiments of one ``experiment paper1`` run.
+
+    Attributes:
+        config: what was run.
+        checkpoint: the learned planner's checkpoint.
+        calibrations: per table height, the G marker error before and after calibration [px].
+        experiments: every experiment, in run order.
+        seconds: wall time of the whole run [s].
+    """
+
+    config: Paper1Config
+    checkpoint: str
+    calibrations: dict[float, tuple[float, float]]
+    experiments: tuple[Experiment, ...]
+    seconds: float
+
+    def select(self, task: str, planner: str = "learned", condition: str = "plain") -> list[Experiment]:
+        """The experiments of one task, planner and condition."""
+        return [
+            e
+            for e in self.experiments
+            if e.task == task and e.planner == planner and e.condition == condition
+        ]
+
+    def statistics(self) -> list[dict[str, Any]]:
+        """Mean and standard deviation of the final scores per task, planner and condition."""
+        rows = []
+        for task in self.config.tasks:
+            for planner in PLANNERS:
+                for condition in CONDITIONS:
+                    chosen = self.select(task, planner, condition)
+                    if not chosen:
+                        continue
+                    truth = np.array([e.truth[-1] for e in chosen])
+                    seg = np.array([e.segmented[-1] for e in chosen])
+                    rows.append(
+                        {
+                            "task": task,
+                            "planner": planner,
+                            "condition": condition,
+                            "experiments": len(chosen),
+                            "truth_mean": float(np.nanmean(truth)),
+                            "truth_std": float(np.nanstd(truth)),
+                            "segmented_mean": float(np.nanmean(seg)) if np.isfinite(seg).any() else math.nan,
+                            "segmented_std": float(np.nanstd(seg)) if np.isfinite(seg).any() else math.nan,
+                            "per_height_truth_mean": {
+                                f"{h:g}": float(np.nanmean([e.truth[-1] for e in chosen if e.height == h]))
+                                for h in self.config.heights
+                            },
+                        }
+                    )
+        return rows
+
+
+def run_paper1(
+    config: Paper1Config, planner: Planner[Any], checkpoint: str = "", progress: bool = True
+) -> Paper1Results:
+    """Run paper 1's protocol (module docstring) and return every experiment.
+
+    Args:
+        config: the protocol's settings.
+        planner: the GMM planner (trained on ``config.planner_arm`` demonstrations).
+        checkpoint: where the planner came from, for the record.
+        progress: show a tqdm bar.
+    """
+    start = time.perf_counter()
+    clean = CleanConfig(repetitions=config.repetitions, planner_arm=config.planner_arm)
+    robot = ICubArmModel(config.arm)
+    planners = PLANNERS if config.baseline else PLANNERS[:1]
+    conditions = CONDITIONS if config.distractors else CONDITIONS[:1]
+    total = len(config.heights) * config.scenes_per_height * len(config.tasks) * len(planners)
+    total *= len(conditions)
+    experiments: list[Experiment] = []
+    calibrations: dict[float, tuple[float, float]] = {}
+    with tqdm(total=total, desc="paper 1 experiments", unit="run", disable=not progress) as bar:
+        for j, height in enumerate(config.heights):
+            calibration: TableCalibration | None = None
+            for task in config.tasks:
+                for k in range(config.scenes_per_height):
+                    seed = config.scene_seed(j, k)
+                    scene = random_table_scene(seed, task, config.arm, height)
+                    scene = replace(scene, distractors=())
+                    if calibration is None:  # once per height: G is re-calibrated for the arm
+                        calibration = calibrate_scene(robot, scene, clean.eye_for(config.arm))
+                        calibrations[height] = (
+                            float(np.mean(calibration.error_before)),
+                            float(np.mean(calibration.error_after)),
+                        )
+                    for condition in conditions:
+                        shown = with_distractors(scene, seed) if condition == "distractors" else scene
+                        for name in planners:
+                            chosen: Planner[Any] | PathPlanner = (
+                                planner if name == "learned" else ScriptedBaseline(shown)
+                            )
+                            experiments.append(
+                                run_experiment(
+                                    shown, chosen, calibration, clean, planner_name=name, condition=condition
+                                )
+                            )
+                            bar.set_postfix(task=task, h=f"{height:g}", last=f"{experiments[-1].final:.3g}")
+                            bar.update()
+    return Paper1Results(config, checkpoint, calibrations, tuple(experiments), time.perf_counter() - start)
+
+
+# --------------------------------------------------------------------------- figures
+
+
+def _save_figure(fig: Any, path: Path) -> Path:
+    from matplotlib import pyplot as plt
+
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=110)
+    plt.close(fig)
+    write_bytes_atomic(path, buffer.getvalue())
+    return path
+
+
+def _pyplot() -> Any:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib import pyplot as plt
+
+    return plt
+
+
+def _ylabel(task: str) -> str:
+    return "m1: marker area left [%]" if task == "marker" else "m2: lentils to corner o [m]"
+
+
+def plot_repetitions(results: Paper1Results, task: str, path: Path) -> Path:
+    """Mean and standard deviation of the score per repetition, per table height (paper 1 Figs. 7, 9).
+
+    Left: the learned planner (ground truth solid, segmentation dashed); right: the baseline.
+    """
+    plt = _pyplot()
+    planners = [p for p in PLANNERS if results.select(task, p)]
+    fig, axes = plt.subplots(1, len(planners), figsize=(5.2 * len(planners), 3.8), sharey=True, squeeze=False)
+    colours = plt.get_cmap("viridis")(np.linspace(0.1, 0.8, len(results.config.heights)))
+    for ax, planner in zip(axes[0], planners, strict=True):
+        for colour, height in zip(colours, results.config.heights, strict=True):
+            chosen = [e for e in results.select(task, planner) if e.height == height]
+            if not chosen:
+                continue
+            truth = np.array([e.truth for e in chosen])
+            seg = np.array([e.segmented for e in chosen])
+            r = np.arange(truth.shape[1])
+            mean, std = np.nanmean(truth, axis=0), np.nanstd(truth, axis=0)
+            ax.errorbar(r, mean, std, color=colour, marker="o", capsize=3, label=f"h_t = {height:g} m")
+            ax.plot(r, np.nanmean(seg, axis=0), color=colour, ls="--", alpha=0.7)
+        if task == "lentils":
+            floor = lentil_distance_floor(results.config.arm, results.select(task)[0].run.scene.corner_o)
+            ax.axhline(floor, color="grey", ls=":", label=f"reach floor {floor:.3f} m")
+        ax.axhline(TARGETS[task], color="red", ls=":", lw=1, label=f"target {TARGETS[task]:g}")
+        ax.set_title(f"{planner} planner, {results.config.arm} arm")
+        ax.set_xlabel("repetition (dashed: segmentation)")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    axes[0][0].set_ylabel(_ylabel(task))
+    fig.suptitle(f"paper 1 {'Fig. 7' if task == 'marker' else 'Fig. 9'}: {task}, mean +- std over scenes")
+    fig.tight_layout()
+    return _save_figure(fig, path)
+
+
+def _table_crop(image: ImageU8, scene: TableScene, margin_px: int = 12) -> ImageU8:
+    """A path overlay (2x virtual image) cut to the table rectangle, ``margin_px`` [virtual px] around."""
+    corners = np.array(
+        [[scene.table.x_range[0], scene.table.y_range[0]], [scene.table.x_range[1], scene.table.y_range[1]]]
+    )
+    (c0, r0), (c1, r1) = np.asarray(VIRTUAL_FRAME.table_to_pixels(corners), dtype=float)
+    r0, c0 = max(int(2 * (r0 - margin_px)), 0), max(int(2 * (c0 - margin_px)), 0)
+    r1, c1 = int(2 * (r1 + margin_px)), int(2 * (c1 + margin_px))
+    return np.ascontiguousarray(image[r0:r1, c0:c1])
+
+
+def _teacher_overlay(experiment: Experiment) -> ImageU8:
+    """The first repetition's image with the planned (blue), executed (green) and teacher's (orange) paths."""
+    import cv2
+
+    first = experiment.run.repetitions[0]
+    image = path_overlay(first).copy()
+    teacher = demonstrate(experiment.run.scene, np.random.default_rng(experiment.scene_seed)).points
+    pixels = np.asarray(VIRTUAL_FRAME.table_to_pixels(teacher), dtype=float) * 2
+    points = np.round(pixels * 4).astype(np.int32).reshape(-1, 1, 2)
+    cv2.polylines(image, [points], False, (240, 140, 20), 2, cv2.LINE_AA, shift=2)
+    return _table_crop(np.asarray(image, dtype=np.uint8), experiment.run.scene)
+
+
+def plot_top4(results: Paper1Results, task: str, path: Path) -> Path:
+    """The 4 best learned experiments against the teacher's demonstration (paper 1 Figs. 8, 10).
+
+    Each panel: the first virtual image, the planned path (blue), the executed one (green)
+    and a teacher's demonstration of the same scene (orange); below, the image after the
+    last repetition.
+    """
+    plt = _pyplot()
+    best = sorted(results.select(task), key=lambda e: e.final)[:4]
+    fig, axes = plt.subplots(2, len(best), figsize=(3.6 * len(best), 5.6), squeeze=False)
+    for column, experiment in enumerate(best):
+        axes[0][column].imshow(_teacher_overlay(experiment))
+        unit = "%" if task == "marker" else " m"
+        axes[0][column].set_title(
+            f"h_t {experiment.height:g} m: {experiment.truth[0]:.3g} -> {experiment.final:.3g}{unit}",
+            fontsize=9,
+        )
+        last = experiment.run.repetitions[-1]
+        axes[1][column].imshow(_table_crop(path_overlay(last), experiment.run.scene))
+        axes[1][column].set_title(f"repetition {last.number}", fontsize=9)
+        for ax in (axes[0][column], axes[1][column]):
+            ax.set_axis_off()
+    fig.suptitle(
+        f"paper 1 {'Fig. 8' if task == 'marker' else 'Fig. 10'}: best 4 {task} experiments; "
+        "blue planned, green executed, orange teacher"
+    )
+    fig.tight_layout()
+    return _save_figure(fig, path)
+
+
+def plot_distractors(results: Paper1Results, path: Path) -> Path:
+    """The distractor test (paper 1 Fig. 11): an example with distractors, and the final scores
+    with and without them, per task and planner."""
+    plt = _pyplot()
+    tasks = [t for t in results.config.tasks if results.select(t, condition="distractors")]
+    fig, axes = plt.subplots(1, 1 + len(tasks), figsize=(4.4 * (1 + len(tasks)), 3.8), squeeze=False)
+    example = results.select(tasks[0], condition="distractors")[0]
+    axes[0][0].imshow(path_overlay(example.run.repetitions[0]))
+    axes[0][0].set_title("with distractors (eraser, red shirt)", fontsize=9)
+    axes[0][0].set_axis_off()
+    for ax, task in zip(axes[0][1:], tasks, strict=True):
+        labels, means, stds = [], [], []
+        for planner in PLANNERS:
+            for condition in CONDITIONS:
+                chosen = results.select(task, planner, condition)
+                if chosen:
+                    finals = np.array([e.final for e in chosen])
+                    labels.append(f"{planner}\n{condition}")
+                    means.append(float(np.nanmean(finals)))
+                    stds.append(float(np.nanstd(finals)))
+        ax.bar(
+            labels,
+            means,
+            yerr=stds,
+            capsize=4,
+            color=["tab:blue", "tab:cyan", "tab:grey", "silver"][: len(means)],
+        )
+        ax.set_ylabel(_ylabel(task) + " after the last repetition")
+        ax.tick_params(axis="x", labelsize=8)
+        ax.grid(alpha=0.3, axis="y")
+    fig.suptitle("paper 1 Fig. 11: distractors")
+    fig.tight_layout()
+    return _save_figure(fig, path)
+
+
+# --------------------------------------------------------------------------- report
+
+
+def _format(task: str, mean: float, std: float) -> str:
+    if not math.isfinite(mean):
+        return "n/a"
+    return f"{mean:.1f} +- {std:.1f} %" if task == "marker" else f"{mean:.3f} +- {std:.3f} m"
+
+
+def markdown_report(results: Paper1Results) -> str:
+    """The results table beside paper 1's numbers and the targets, as markdown."""
+    cfg = results.config
+    lines = [
+        "# Paper 1 experiments in simulation (section IV-B)",
+        "",
+        f"{cfg.arm} arm with a planner trained on {cfg.planner_arm}-arm demonstrations "
+        f"(`{results.checkpoint}`); G re-calibrated for the {cfg.arm} arm at each height; "
+        f"{cfg.scenes_per_height} scenes per task and height at h_t = "
+        f"{', '.join(f'{h:g}' for h in cfg.heights)} m; {cfg.repetitions} repetitions each; seed {cfg.seed}.",
+        "Scores after the last repetition, mean +- std over the experiments. Truth: the simulator "
+        "(marker ink-weighted); segmented: the paper's measurement from the virtual image.",
+        "",
+        "| task | planner | condition | n | truth | segmented | paper 1 | target |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for row in results.statistics():
+        task = row["task"]
+        paper = _format(task, *PAPER1_RESULTS[task])
+        target = f"< {TARGETS[task]:g} %" if task == "marker" else f"< {TARGETS[task]:g} m"
+        lines.append(
+            f"| {task} | {row['planner']} | {row['condition']} | {row['experiments']} | "
+            f"{_format(task, row['truth_mean'], row['truth_std'])} | "
+            f"{_format(task, row['segmented_mean'], row['segmented_std'])} | {paper} | {target} |"
+        )
+    lines += ["", "Final truth per table height (learned, plain):", ""]
+    for row in results.statistics():
+        if row["planner"] == "learned" and row["condition"] == "plain":
+            per = ", ".join(f"{h} m: {v:.3g}" for h, v in row["per_height_truth_mean"].items())
+            lines.append(f"- {row['task']}: {per}")
+    if "lentils" in cfg.tasks and results.select("lentils"):
+        corner = results.select("lentils")[0].run.scene.corner_o
+        lines += [
+            "",
+            f"Lentils: corner o = ({corner[0]:.3f}, {corner[1]:.3f}) m lies beyond the reach band "
+            f"(x <= {ICUB_REACH_X[1]:g} m); a lentil pushed to the band's corner ends "
+            f"{lentil_distance_floor(cfg.arm, corner):.3f} m from o, the floor of m2 here.",
+        ]
+    lines += [
+        "",
+        "Calibration marker error before -> after G, per height: "
+        + ", ".join(f"{h:g} m: {b:.1f} -> {a:.1f} px" for h, (b, a) in results.calibrations.items()),
+        "",
+        f"Run time: {results.seconds:.0f} s for {len(results.experiments)} experiments.",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def write_paper1_outputs(results: Paper1Results, out: str | Path) -> list[Path]:
+    """Write ``report.md``, ``results.json`` and the figures into ``out``; returns the files."""
+    folder = Path(out)
+    folder.mkdir(parents=True, exist_ok=True)
+    written = []
+    for task in results.config.tasks:
+        if results.select(task):
+            fig = "fig7_marker" if task == "marker" else "fig9_lentils"
+            written.append(plot_repetitions(results, task, folder / f"{fig}_repetitions.png"))
+            top = "fig8_marker" if task == "marker" else "fig10_lentils"
+            written.append(plot_top4(results, task, folder / f"{top}_top4.png"))
+    if results.config.distractors:
+        written.append(plot_distractors(results, folder / "fig11_distractors.png"))
+    write_text_atomic(folder / "report.md", markdown_report(results))
+    written.append(folder / "report.md")
+    record = {
+        "config": {
+            **{k: v for k, v in vars(results.config).items() if k not in ("heights", "tasks")},
+            "heights": list(results.config.heights),
+            "tasks": list(results.config.tasks),
+        },
+        "checkpoint": results.checkpoint,
+        "calibration_error_px": {f"{h:g}": list(v) for h, v in results.calibrations.items()},
+        "statistics": results.statistics(),
+        "experiments": [e.summary() for e in results.experiments],
+        "seconds": round(results.seconds, 1),
+    }
+    write_text_atomic(
+        folder / "results.json", json.dumps(record, indent=2, allow_nan=False, default=_json_value)
+    )
+    written.append(folder / "results.json")
+    return written
+
+
+def _json_value(value: object) -> object:
+    raise TypeError(f"not JSON: {value!r}")
+
+
+# --------------------------------------------------------------------------- command line
+
+
+def add_experiment_paper1_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of ``tableclean experiment paper1``."""
+    parser.add_argument("--checkpoint", help=f"GMM planner (default {DEFAULT_GMM_CHECKPOINT.name}, shipped)")
+    parser.add_argument(
+        "--arm", choices=ARMS, default="left", help="arm that cleans (default left, as paper 1)"
+    )
+    parser.add_argument("--scenes", type=int, default=5, help="experiments per task and height (default 5)")
+    parser.add_argument("--reps", type=int, default=5, help="repetitions per experiment (default 5)")
+    parser.add_argument(
+        "--heights", type=float, nargs="+", default=list(PAPER1_HEIGHTS), help="table heights h_t [m]"
+    )
+    parser.add_argument(
+        "--tasks", nargs="+", choices=TASKS, default=list(TASKS), help="marker and/or lentils"
+    )
+    parser.add_argument("--seed", type=int, default=0, help="experiment seed (default 0)")
+    parser.add_argument("--no-baseline", action="store_true", help="skip the segment-then-script baseline")
+    parser.add_argument("--no-distractors", action="store_true", help="skip the Fig. 11 distractor test")
+    parser.add_argument("--quick", action="store_true", help="1 scene per task at -0.10 m, 2 repetitions")
+    parser.add_argument("--out", default="out/experiment_paper1", help="output folder")
+    parser.add_argument("--json", action="store_true", help="print the statistics as JSON")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def paper1_config_from_args(args: argparse.Namespace) -> Paper1Config:
+    """The :class:`Paper1Config` of parsed ``experiment paper1`` options (``--quick`` shrinks it)."""
+    quick = bool(args.quick)
+    for height in args.heights:
+        if not math.isfinite(height):
+            raise TrajectoryInputError(f"table heights must be finite; got {height!r}")
+    return Paper1Config(
+        scenes_per_height=1 if quick else args.scenes,
+        repetitions=2 if quick else args.reps,
+        heights=(-0.10,) if quick else tuple(args.heights),
+        tasks=tuple(args.tasks),
+        arm=args.arm,
+        seed=args.seed,
+        baseline=not args.no_baseline,
+        distractors=not args.no_distractors,
+    )
+
+
+def run_experiment_paper1(args: argparse.Namespace) -> int:
+    """``tableclean experiment paper1``: run, write the outputs, print the table."""
+    config = paper1_config_from_args(args)
+    planner = load_planner_of_kind(args.checkpoint, "gmm", DEFAULT_GMM_CHECKPOINT)
+    checkpoint = str(args.checkpoint or DEFAULT_GMM_CHECKPOINT.relative_to(DEFAULT_GMM_CHECKPOINT.parents[1]))
+    results = run_paper1(config, planner, checkpoint, progress=not args.no_progress)
+    written = write_paper1_outputs(results, args.out)
+    if args.json:
+        print(json.dumps({"statistics": results.statistics(), "files": [str(p) for p in written]}, indent=2))
+        return 0
+    print(markdown_report(results))
+    print("wrote " + ", ".join(str(p) for p in written))
+    return 0

@@ -1,0 +1,106 @@
+"""Paper 1's experiment protocol (``tableclean experiment paper1``) on a tiny seeded run."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tableclean.cleaning_experiment import (
+    Paper1Config,
+    lentil_distance_floor,
+    markdown_report,
+    run_paper1,
+    with_distractors,
+    write_paper1_outputs,
+)
+from tableclean.cleaning_pipeline import load_gmm_planner, random_table_scene
+from tableclean.cli import main
+from tableclean.errors import SceneError, TrajectoryInputError, UnknownArmError
+
+
+@pytest.fixture(scope="module")
+def quick_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[dict, Path]:
+    out = tmp_path_factory.mktemp("paper1")
+    status = main(
+        ["experiment", "paper1", "--quick", "--tasks", "marker", "--out", str(out), "--no-progress"]
+    )
+    assert status == 0
+    return json.loads((out / "results.json").read_text()), out
+
+
+def test_quick_run_writes_the_report_figures_and_json(quick_run: tuple[dict, Path]) -> None:
+    record, out = quick_run
+    for name in ("fig7_marker_repetitions.png", "fig8_marker_top4.png", "fig11_distractors.png", "report.md"):
+        assert (out / name).stat().st_size > 1000, name
+    runs = {(e["planner"], e["condition"]) for e in record["experiments"]}
+    assert runs == {
+        ("learned", "plain"),
+        ("learned", "distractors"),
+        ("baseline", "plain"),
+        ("baseline", "distractors"),
+    }
+    for e in record["experiments"]:
+        assert e["truth"][0] == 100.0 and len(e["truth"]) == 3  # before, then 2 repetitions
+        assert e["table_height_m"] == -0.10
+    report = (out / "report.md").read_text()
+    assert "| marker | learned | plain | 1 |" in report and "20.0 +- 15.0 %" in report
+
+
+def test_the_baseline_cleans_and_the_record_holds_its_scores(quick_run: tuple[dict, Path]) -> None:
+    record, _ = quick_run
+    baseline = next(
+        e for e in record["experiments"] if e["planner"] == "baseline" and e["condition"] == "plain"
+    )
+    assert baseline["truth"][-1] < 10.0  # segment-then-script wipes the seen stain off
+    stats = {(s["planner"], s["condition"]): s for s in record["statistics"]}
+    assert math.isclose(stats[("baseline", "plain")]["truth_mean"], baseline["truth"][-1], abs_tol=1e-4)
+
+
+def test_runs_repeat_exactly_with_the_seed() -> None:
+    planner = load_gmm_planner(None)
+    config = Paper1Config(1, 1, (-0.10,), ("marker",), baseline=False, distractors=False, seed=3)
+    a, b = (run_paper1(config, planner, progress=False) for _ in range(2))
+    np.testing.assert_array_equal(a.experiments[0].truth, b.experiments[0].truth)
+    assert "| marker | learned | plain | 1 |" in markdown_report(a)
+
+
+def test_lentil_runs_report_the_reach_floor(tmp_path: Path) -> None:
+    planner = load_gmm_planner(None)
+    config = Paper1Config(1, 1, (-0.10,), ("lentils",), baseline=False, distractors=False)
+    results = run_paper1(config, planner, progress=False)
+    write_paper1_outputs(results, tmp_path)
+    assert "floor of m2" in (tmp_path / "report.md").read_text()
+    assert (tmp_path / "fig10_lentils_top4.png").is_file()
+
+
+def test_lentil_floor_is_the_distance_from_the_reach_corner() -> None:
+    # the band's corner (-0.20, -0.25) plus a half sponge depth (2 cm) toward o = (-0.05, -0.25)
+    assert lentil_distance_floor("left", (-0.05, -0.25)) == pytest.approx(0.13)
+
+
+def test_distractors_lie_in_the_other_arms_half_and_beyond_the_far_edge() -> None:
+    scene = random_table_scene(2, "marker", "left", -0.10)
+    eraser, shirt = with_distractors(scene, 2).distractors
+    assert eraser.center[1] > 0.05 and -0.55 < eraser.center[0] < -0.05
+    assert shirt.center[0] < -0.55 and shirt.color[0] > 150
+
+
+def test_bad_settings_are_refused() -> None:
+    with pytest.raises(TrajectoryInputError, match="scenes_per_height"):
+        Paper1Config(scenes_per_height=0)
+    with pytest.raises(SceneError, match="tasks"):
+        Paper1Config(tasks=("dust",))
+    with pytest.raises(UnknownArmError):
+        Paper1Config(arm="middle")
+
+
+def test_missing_checkpoint_is_a_clear_error(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    status = main(
+        ["experiment", "paper1", "--quick", "--checkpoint", str(tmp_path / "none.pt"), "--out", str(tmp_path)]
+    )
+    assert status == 2
+    assert "does not exist" in capsys.readouterr().err
