@@ -9,7 +9,7 @@ STAMP := $(VENV)/.tableclean-installed
 PKG_DIRS := tableclean robots vision learning control sim
 LINT_DIRS := $(PKG_DIRS) examples benchmarks tests
 
-.PHONY: demo test lint typecheck pytest venv clean
+.PHONY: demo test bench lint typecheck pytest venv clean
 
 venv: $(STAMP)
 
@@ -26,6 +26,10 @@ demo: $(STAMP)
 	OPENBLAS_NUM_THREADS=1 $(VENV)/bin/tableclean demo
 
 test: lint typecheck pytest
+
+# every benchmarks/bench_*.py, one after the other, into benchmarks/RESULTS.md
+bench: $(STAMP)
+	$(PY) benchmarks/collect_results.py
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check $(LINT_DIRS)
