@@ -48,7 +48,8 @@ def main() -> None:
     pipeline = CleaningPipeline(scene, load_gmm_planner(None), config=CleanConfig(repetitions=reps))
     cal = pipeline.calibration
     print(
-        f"G for the {scene.arm} arm: marker error {cal.mean_error_before:.1f} px -> {cal.mean_error_after:.1f} px"
+        f"G for the {scene.arm} arm: marker error {cal.mean_error_before:.1f} px -> "
+        f"{cal.mean_error_after:.1f} px"
     )
     run = pipeline.run()
     for rep in run.repetitions:

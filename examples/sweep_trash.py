@@ -45,7 +45,8 @@ def main() -> None:
     planner = load_ddmp_planner(None)
     scene = random_sweep_start(args.seed)
     print(
-        f"{scene.trash.shape} at {np.round(scene.trash.position, 3).tolist()} m, dustpan at {scene.dustpan.position}"
+        f"{scene.trash.shape} at {np.round(scene.trash.position, 3).tolist()} m, "
+        f"dustpan at {scene.dustpan.position}"
     )
     first = SweepPipeline(scene, planner).run()
     report("as trained", first)
