@@ -175,3 +175,12 @@ class GenerationError(TableCleanError):
     A count out of range, a file that holds more demos than asked for, or a demonstration
     whose teacher or tracker failed (the message names its index and seed).
     """
+
+
+class ExperimentError(TableCleanError, ValueError):
+    """An experiment run that cannot start: a trial count out of range, an unknown condition,
+    or an output path that is not a folder."""
+
+
+class ViewerError(TableCleanError):
+    """The viewer could not start, draw or reach its server, or a replay does not reproduce its run."""
