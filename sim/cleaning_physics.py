@@ -659,12 +659,21 @@ class BrushPath:
         object.__setattr__(self, "in_contact", contact)
 
 
+#: Inner radius of the star's notches as a fraction of its tips' radius [-]; 0.55 keeps a
+#: 2.5 cm marker on the star's body for the stars of 5-7 cm across.
+STAR_INNER_RATIO = 0.55
+
+
 def trash_outline(trash: TrashObject, n_disc: int = 48) -> FloatArray:
-    """The object's convex outline in its own frame, (K, 2) counter-clockwise vertices [m].
+    """The object's outline in its own frame, (K, 2) counter-clockwise vertices [m].
 
     A disc is an ellipse of diameters ``size`` (an ``n_disc``-gon); a box a rectangle;
     a triangle isosceles with its apex at (+size[0] / 2, 0) and base at x = -size[0] / 2.
-    The frame's origin is the centre of the bounding box.
+    These three are convex. A star (the shape no training set holds) has five tips on the
+    ellipse of diameters ``size``, the first on its +x axis, and five notches at
+    :data:`STAR_INNER_RATIO` of it: not convex, which the pushing model allows (the rear
+    point in the blade's strip lies at a vertex or an edge crossing of any polygon).
+    The frame's origin is the centre of the bounding box (the star's centre).
     """
     a, b = trash.size[0] / 2, trash.size[1] / 2
     if trash.shape == "disc":
@@ -672,6 +681,10 @@ def trash_outline(trash: TrashObject, n_disc: int = 48) -> FloatArray:
         return np.column_stack([a * np.cos(t), b * np.sin(t)])
     if trash.shape == "box":
         return np.array([[-a, -b], [a, -b], [a, b], [-a, b]])
+    if trash.shape == "star":
+        t = np.arange(10) * np.pi / 5
+        r = np.where(np.arange(10) % 2 == 0, 1.0, STAR_INNER_RATIO)
+        return np.column_stack([a * r * np.cos(t), b * r * np.sin(t)])
     return np.array([[-a, -b], [a, 0.0], [-a, b]])
 
 

@@ -8,8 +8,9 @@ validated scene (:mod:`tableclean.sim.scene`); the same seed gives the same scen
 - :func:`random_lentil_scene`: 40-150 lentils of radius 3-4 mm in an elliptical
   Gaussian blob.
 - :func:`random_sweep_scene`: one trash object (disc, box or triangle, several
-  colours) with its start drawn from the training region or, for extrapolation
-  tests, from the band around it; the dustpan at the right end of the reach band.
+  colours; ``SweepSettings(shapes=("star",))`` gives the unseen object) with its start
+  drawn from the training region or, for extrapolation tests, from the band around it;
+  the dustpan at the right end of the reach band.
 
 The iCub dirt lies in the arm's reach band (the right arm by default). For the
 left arm, the scene is the mirror image (y -> -y) of the right arm's scene of the
@@ -383,7 +384,7 @@ def random_sweep_scene(
         raise SimulationError("could not draw a start outside the training region; widen start_band")
     shape = settings.shapes[int(gen.integers(len(settings.shapes)))]
     size = gen.uniform(*settings.size, 2)
-    if shape == "disc":
+    if shape in ("disc", "star"):  # round: one diameter
         size[1] = size[0]
     trash = TrashObject(
         shape=shape,
