@@ -736,6 +736,18 @@ def add_clean_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--out", help="folder for the figures, the results JSON and the calibration")
     parser.add_argument("--json", action="store_true", help="print machine-readable JSON")
+    add_viewer_arguments(parser)
+
+
+def add_viewer_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--view`` (live Meshcat on 127.0.0.1), ``--html FILE`` (a replay) and ``--port``."""
+    parser.add_argument(
+        "--view", action="store_true", help="show the run live in Meshcat (the URL is printed on stderr)"
+    )
+    parser.add_argument("--html", help="write a self-contained Meshcat replay HTML here")
+    parser.add_argument(
+        "--port", type=int, default=7000, help="first port the live viewer tries (default 7000)"
+    )
 
 
 def _format_repetition(rep: Repetition, task: str) -> str:
@@ -798,7 +810,23 @@ def run_clean(args: argparse.Namespace) -> int:
         if not args.json:
             print(_format_repetition(rep, pipeline.task), flush=True)
 
-    run = pipeline.run(calibration_source, on_repetition=show)
+    if args.view or args.html:
+        from tableclean.viewer import replay_cleaning
+
+        run, replay = replay_cleaning(
+            pipeline,
+            html=args.html,
+            live=args.view,
+            port=args.port,
+            calibration_source=calibration_source,
+            on_repetition=show,
+        )
+        if args.html:
+            outputs.append(str(args.html))
+        replay.viewer.hold()  # waits for Enter on a terminal only; headless runs go on
+        replay.viewer.close()
+    else:
+        run = pipeline.run(calibration_source, on_repetition=show)
     reps = run.repetitions
     report: dict[str, Any] = {
         "scene": source,

@@ -1,8 +1,9 @@
 """The ``tableclean`` command line.
 
 Commands:
-    demo: the main job: load both robots and place each tool on its table, then run
-        paper 1's closed loop and paper 2's sweep with the shipped planners (models/).
+    demo: the main job: load both robots and place each tool on its table, then clean a marker
+        and a lentil scene with the iCub's left arm and sweep with the KUKA, with the shipped
+        planners (models/); writes report.md, the figures and replay.html (``tableclean.demo``).
     calibrate: compute the virtual camera's G correction (paper 1 eq. 4) from
         ArUco markers on the table, from a camera image or the simulated world.
     train: train the GMM planner (paper 1) or the Deep-DMP planner (paper 2) on a data set,
@@ -15,6 +16,9 @@ Commands:
         loop (``tableclean.cleaning_pipeline``).
     sweep: paper 2's sweep on the KUKA with the Deep-DMP planner, with goal change and temporal
         scaling (``tableclean.sweep_pipeline``).
+    experiment paper1 / paper2: the papers' experiments in simulation, with tables and figures
+        (``tableclean.cleaning_experiment``, ``tableclean.sweep_experiment``).
+    view: a seeded clean or sweep in Meshcat, live or as a replay HTML (``tableclean.viewer``).
 """
 
 from __future__ import annotations
@@ -31,6 +35,13 @@ import numpy as np
 from tableclean.cleaning_experiment import add_experiment_paper1_arguments, run_experiment_paper1
 from tableclean.cleaning_pipeline import add_clean_arguments, run_clean
 from tableclean.control import ToolPlacer
+from tableclean.demo import (
+    DEMO_ARM,
+    add_demo_arguments,
+    results_table,
+    run_demo_tasks,
+    write_demo_outputs,
+)
 from tableclean.errors import (
     CalibrationFileError,
     CheckpointError,
@@ -38,10 +49,13 @@ from tableclean.errors import (
     ImageFormatError,
     JointValueError,
     TableCleanError,
+    TrajectoryInputError,
 )
 from tableclean.learning.train import add_train_arguments, run_from_args
 from tableclean.robots import ARMS, ICubArmModel, RobotModel, load_robot
+from tableclean.sweep_experiment import add_experiment_paper2_arguments, run_experiment_paper2
 from tableclean.sweep_pipeline import add_sweep_arguments, run_sweep
+from tableclean.viewer import add_view_arguments, run_view
 
 if TYPE_CHECKING:
     from tableclean.learning.ddmp_planner import DdmpPlanner
@@ -69,34 +83,31 @@ def _place_on_table(robot: RobotModel, height: float | None) -> dict[str, object
 
 
 def _demo(args: argparse.Namespace) -> int:
-    reports = [_place_on_table(load_robot("icub", arm), args.height) for arm in args.arms]
-    reports.append(_place_on_table(load_robot("kuka"), None))
-    if args.json:
-        print(json.dumps(reports, indent=2))
-        return 0
-    for r in reports:
-        print(f"{r['robot']}: {len(r['free_joints'])} free joints ({', '.join(r['free_joints'])})")  # type: ignore[arg-type]
-        print(
-            f"  {r['tool_frame']} placed on the table at {r['tool_position_m']} m "
-            f"(target {r['target_m']}), tool z {r['tool_z_axis']}"
-        )
-        print(
-            f"  error {r['position_error_mm']} mm, {r['orientation_error_rad']} rad "
-            f"after {r['qp_steps']} placo QP steps; q = {r['q_deg']} deg"
-        )
+    if args.reps < 1:
+        raise TrajectoryInputError(f"--reps must be >= 1; got {args.reps}")
+    placements = [_place_on_table(load_robot("icub", arm), args.height) for arm in ARMS]
+    placements.append(_place_on_table(load_robot("kuka"), None))
+    if not args.json:
+        for r in placements:
+            print(
+                f"{r['robot']}: {r['tool_frame']} placed at {r['tool_position_m']} m "
+                f"(target {r['target_m']}), error {r['position_error_mm']} mm "
+                f"after {r['qp_steps']} placo QP steps"
+            )
     if args.placement_only:
+        if args.json:
+            print(json.dumps(placements, indent=2))
         return 0
-    # the closed loops with the shipped planners (models/), as a new user would run them
-    print(
-        f"\npaper 1 closed loop: tableclean clean --seed {args.seed} --reps {args.reps} (shipped GMM planner)"
-    )
-    clean_parser = argparse.ArgumentParser(prog="tableclean clean")
-    add_clean_arguments(clean_parser)
-    run_clean(clean_parser.parse_args(["--seed", str(args.seed), "--reps", str(args.reps)]))
-    print(f"\npaper 2 sweep: tableclean sweep --seed {args.seed} (shipped Deep-DMP planner)")
-    sweep_parser = argparse.ArgumentParser(prog="tableclean sweep")
-    add_sweep_arguments(sweep_parser)
-    run_sweep(sweep_parser.parse_args(["--seed", str(args.seed)]))
+    if not args.json:
+        print(f"\nshipped planners (models/), {DEMO_ARM} arm, {args.reps} repetitions per scene")
+    results = run_demo_tasks(args.reps, args.seed, progress=not args.json, table_height=args.height)
+    written = write_demo_outputs(results, args.out, placements)
+    if args.json:
+        print(json.dumps({"placements": placements, "files": [str(p) for p in written]}, indent=2))
+        return 0
+    print()
+    print(results_table(results))
+    print(f"\nwrote {Path(args.out) / 'report.md'}, {Path(args.out) / 'replay.html'} and the figures")
     return 0
 
 
@@ -470,14 +481,7 @@ def build_parser() -> argparse.ArgumentParser:
     demo = commands.add_parser(
         "demo", help="place both robots' tools, then clean and sweep with the shipped planners"
     )
-    demo.add_argument("--arms", nargs="+", choices=ARMS, default=list(ARMS), help="iCub arms to place")
-    demo.add_argument("--height", type=float, default=-0.10, help="iCub table height h_t [m] (default -0.10)")
-    demo.add_argument("--json", action="store_true", help="print the placements as JSON (no closed loops)")
-    demo.add_argument(
-        "--placement-only", action="store_true", help="skip the closed loops with the shipped planners"
-    )
-    demo.add_argument("--seed", type=int, default=1, help="seed of the demo's scenes (default 1)")
-    demo.add_argument("--reps", type=_at_least(1), default=3, help="cleaning repetitions (default 3)")
+    add_demo_arguments(demo)
     demo.set_defaults(run=_demo)
 
     cal = commands.add_parser(
@@ -615,6 +619,28 @@ def build_parser() -> argparse.ArgumentParser:
     )
     add_experiment_paper1_arguments(paper1)
     paper1.set_defaults(run=run_experiment_paper1)
+    paper2 = papers.add_parser(
+        "paper2",
+        help="paper 2's evaluation: sweep success rates inside and outside the training region, unseen "
+        "object, moved dustpan, tau x0.5 and x2, a moving hand in the image",
+        description="Paper 2's evaluation on the simulated KUKA with the Deep-DMP planner, beside the "
+        "scripted TP-DMP teacher on the same scenes: success rates with Wilson intervals and final "
+        "distances per condition; writes results.md, results.json and figures like Figs. 9-12 into --out.",
+    )
+    add_experiment_paper2_arguments(paper2)
+    paper2.set_defaults(run=run_experiment_paper2)
+
+    view = commands.add_parser(
+        "view",
+        help="replay a seeded clean or sweep in Meshcat: live on 127.0.0.1 or as a self-contained HTML",
+        description="Run a seeded scene with the shipped planners (iCub marker or lentils, or the KUKA "
+        "sweep) and show it in Meshcat: the robot meshes, the table with its dirt updated after every "
+        "repetition, the lentils or the trash, the planned path in blue and the executed one in green, "
+        "and the arm's animation. --live serves it on loopback (another port if the one asked is taken); "
+        "--html writes a replay that opens in a browser with no server.",
+    )
+    add_view_arguments(view)
+    view.set_defaults(run=run_view)
     return parser
 
 

@@ -37,7 +37,12 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from tableclean.cleaning_pipeline import SHIPPED_MODELS, load_planner_of_kind, planner_checkpoint_help
+from tableclean.cleaning_pipeline import (
+    SHIPPED_MODELS,
+    add_viewer_arguments,
+    load_planner_of_kind,
+    planner_checkpoint_help,
+)
 from tableclean.control.trajectory_tracker import TrajectoryTracker
 from tableclean.errors import CheckpointError, OutOfReachError, SceneError, TrajectoryInputError
 from tableclean.learning.planner import Planner, PlanOptions
@@ -381,6 +386,7 @@ def add_sweep_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=0, help="seed of the random scene (default 0)")
     parser.add_argument("--out", help="folder for the figures and the results JSON")
     parser.add_argument("--json", action="store_true", help="print machine-readable JSON")
+    add_viewer_arguments(parser)
 
 
 def run_sweep(args: argparse.Namespace) -> int:
@@ -400,6 +406,14 @@ def run_sweep(args: argparse.Namespace) -> int:
         **outcome.summary(),
         "outputs": [],
     }
+    if args.view or args.html:
+        from tableclean.viewer import replay_sweep
+
+        replay = replay_sweep(outcome, html=args.html, live=args.view, port=args.port)
+        if args.html:
+            report["outputs"].append(str(args.html))
+        replay.viewer.hold()  # waits for Enter on a terminal only; headless runs go on
+        replay.viewer.close()
     if args.out:
         report["outputs"] = [str(p) for p in write_sweep_outputs(outcome, args.out)]
         results = Path(args.out) / "sweep.json"
