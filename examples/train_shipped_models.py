@@ -5,9 +5,11 @@ line per model with its test metrics. Each model ships as a slim checkpoint (wei
 and history; no optimiser state) beside a JSON with its configs, data-set settings, seed,
 training time, final train/test metrics (``planner_evaluation.summary_metrics``, stored
 images) and the metrics on a fresh seeded validation set that ``tests/test_shipped_models.py``
-regenerates and checks. Data and runs go to ``--work``; a rerun resumes them.
+regenerates and checks. Data and runs go to ``--work``; a rerun resumes them. The D-DMP's
+stage 1 inserts object images cut from marker-free renders of fresh scenes (paper 2 Fig. 5b,
+``objects.npz``).
 
-    python examples/train_shipped_models.py            # models/ (~25 min on 2 cores: GMM 17, D-DMP 4-8)
+    python examples/train_shipped_models.py            # models/ (~30 min on 2 cores: GMM 17, D-DMP 8-15)
     python examples/train_shipped_models.py --quick    # tiny sets, 1 epoch, into out/quick_models
 """
 
@@ -18,6 +20,8 @@ import json
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from tableclean.cli import main as tableclean
 from tableclean.learning.checkpoint import read_checkpoint, write_checkpoint
 from tableclean.learning.demo_dataset import DemoDataset, SweepDemo, WipeDemo
@@ -25,15 +29,26 @@ from tableclean.learning.planner import load
 from tableclean.learning.planner_evaluation import summary_metrics
 
 #: name -> (planner, task, demos, train options); paper 1's 659 wipes with factor-21 augmentation,
-#: paper 2's 50 sweeps. Batches of 50 wipes / 1 sweep (480 samples): the sets are small, so more steps.
+#: paper 2's 50 sweeps. GMM batches of 50 wipes: the set is small, so more steps. D-DMP: paper 2's
+#: batch of 100 data points (clock samples) in stages 2 and 3; stage 1's data points are images,
+#: 100 of them a step take ~2.5 s on a CPU core, so stage 1 takes one image a step (3 variants
+#: per motion: its own and two with an inserted object). Stage 3 is one epoch (168 steps, each
+#: ~33 images through the convolutions) at 1e-4, so it refines stage 2 instead of undoing it.
+#: A learned soft-argmax gain (Levine et al.'s temperature) keeps the map's mass on the object.
+DDMP_OPTIONS = (
+    "--stage-epochs 40 150 1 --stage-batches 1 100 100 --stage1-augment 3 --stage3-lr 1e-4"
+    " --learned-temperature"
+)
 FULL = {
     "gmm_small": ("gmm", "wipe", 659, "--epochs 12 --batch-size 50 --augment 21 --workers 2 --threads 1"),
-    "ddmp": ("ddmp", "sweep", 50, "--stage-epochs 100 400 120 --batch-size 1 --threads 1"),
+    "ddmp": ("ddmp", "sweep", 50, f"{DDMP_OPTIONS} --threads 1"),
 }
 QUICK = {
     "gmm_small": ("gmm", "wipe", 16, "--epochs 1 --batch-size 8 --threads 1"),
-    "ddmp": ("ddmp", "sweep", 6, "--stage-epochs 1 1 1 --batch-size 2 --threads 1"),
+    "ddmp": ("ddmp", "sweep", 6, "--stage-epochs 1 1 1 --stage-batches 2 100 100 --threads 1"),
 }
+#: Object images for the D-DMP's stage 1: (count, scene seed); the scenes differ from the sets'.
+OBJECTS = (16, 10_000)
 #: The fresh validation sets: (demos, seed), generated again by the test.
 VALIDATION = {"gmm_small": (12, 1000), "ddmp": (8, 1000)}
 SEED = 0
@@ -47,10 +62,48 @@ def generate(task: str, count: int, seed: int, path: Path) -> None:
         raise SystemExit(status)
 
 
+def object_patches(count: int, seed: int, path: Path) -> Path:
+    """Cut ``count`` trash objects out of renders into ``path`` (RGBA ``patch_<k>``), odd k with the marker.
+
+    Scene k (``random_sweep_scene(seed + k)``) is rendered twice, with the object on a whole
+    pixel (a Newton step on its projection) and moved 0.2 m aside; the same seed gives the same
+    sensor noise, so the difference is the object alone: alpha = difference / its median inside.
+    Objects with the marker teach stage 1 the marker anywhere in the image, not only in the
+    training motions' 35 spots; those without it, the real objects (paper 2 Fig. 5b).
+    """
+    from tableclean.sim.scene_generators import random_sweep_scene
+    from tableclean.sim.sweep_rendering import object_pixel, render_sweep_frame
+
+    patches: dict[str, Any] = {}  # np.savez keywords: the RGBA arrays
+    for k in range(count):
+        scene = random_sweep_scene(seed + k, region="train", with_marker=k % 2 == 1)
+        position = np.asarray(scene.trash.position, dtype=float)
+        step = 1e-4  # [m], finite-difference step of the projection's Jacobian
+        for _ in range(2):
+            px = object_pixel(scene, position)
+            jacobian = np.column_stack(
+                [(object_pixel(scene, position + step * e) - px) / step for e in np.eye(2)]
+            )
+            position = position + np.linalg.solve(jacobian, np.round(px) - px)
+        shown = render_sweep_frame(scene, position)
+        moved = render_sweep_frame(scene, position + np.array([0.0, -0.2]))  # ~45 px to the left
+        col, row = np.round(shown.object_px).astype(int)
+        half = 12  # [px], more than half the largest object (7 cm ~ 16 px)
+        window = np.s_[row - half : row + half + 1, col - half : col + half + 1]
+        difference = np.abs(shown.image[window].astype(float) - moved.image[window].astype(float)).sum(-1)
+        inside = np.median(difference[difference > 0.5 * difference.max()])
+        alpha = np.clip(difference / inside, 0.0, 1.0)
+        patches[f"patch_{k}"] = np.dstack([shown.image[window], np.rint(255 * alpha).astype(np.uint8)])
+    np.savez(path, **patches)
+    return path
+
+
 def ship(name: str, planner: str, task: str, count: int, options: str, work: Path, out: Path) -> dict:
     data, run = work / f"{task}{count}.h5", work / "runs" / name
     generate(task, count, SEED, data)
     command = ["train", "--planner", planner, "--data", str(data), "--out", str(run), "--seed", str(SEED)]
+    if planner == "ddmp":
+        options += f" --stage1-patches {object_patches(*OBJECTS, work / 'objects.npz')}"
     if tableclean([*command, *options.split(), "--resume", "--no-progress"]) != 0:
         raise SystemExit(f"training {name} failed")
     payload = read_checkpoint(run / "checkpoint.pt")
@@ -70,7 +123,7 @@ def ship(name: str, planner: str, task: str, count: int, options: str, work: Pat
         "command": "python examples/train_shipped_models.py",
         "train_command": " ".join(
             ["tableclean", *command[:4], data.name, "--out", f"runs/{name}", *command[7:], *options.split()]
-        ),
+        ).replace(str(work / "objects.npz"), "objects.npz"),
         "planner_config": json.loads(payload["planner_config"]),
         "train_config": json.loads(payload["train_config"]),
         "dataset": {
@@ -83,6 +136,7 @@ def ship(name: str, planner: str, task: str, count: int, options: str, work: Pat
             "settings": dataset.settings,
         },
         "seed": SEED,
+        **({"stage1_objects": {"count": OBJECTS[0], "scene_seed": OBJECTS[1]}} if planner == "ddmp" else {}),
         "epochs": len(history),
         "train_seconds": round(sum(row["seconds"] for row in history), 1),
         "final_epoch": history[-1],

@@ -23,9 +23,20 @@ The N samples cover [0, tau], dt = tau / (N - 1), so the clock samples s_n = exp
 depend on tau: a new tau stretches the motion in time, a new goal moves its end, exactly as for
 a plain DMP.
 
+Pixel convention: soft-argmax pixel k sits at (k - 100) / 100, so :func:`position_to_px` puts
+pixel centres on integer coordinates, k -> k, the convention of the data sets' ``object_px``
+(OpenCV's, which the sweep camera's crop and resize follow). There is no half-pixel offset
+between the two, and the tests pin it. A soft-argmax is a mean, though: probability mass away
+from the object pulls it toward the centroid of that mass, the image centre (100, 100) for a
+diffuse background. The training markers lie at columns ~45-70 and rows ~90-110, so a weakly
+peaked map errs to larger columns (the +4.6 px column bias once seen) and hardly in rows. The
+cure is a sharper, better-trained map (stage 1 on inserted objects anywhere in the image),
+not a change of the coordinates.
+
 Training (``train.py``) has paper 2's three stages: (1) the convolutions, through the
 soft-argmax, on the object position; (2) the fully connected layers on (marker position, s) ->
-forcing terms; (3) end to end.
+forcing terms; (3) end to end. Its batches count data points (clock samples) as paper 2 does;
+:meth:`DdmpNetwork.forward` gathers one image's soft-argmax for all its data points.
 """
 
 from __future__ import annotations
@@ -65,6 +76,11 @@ class DdmpPlannerConfig:
         start: default start (x [m], y [m], yaw [rad]) of the DMPs.
         goal: default goal (x [m], y [m], yaw [rad]) of the DMPs.
         dmp: DMP constants (stiffness, clock decay) of the rollout.
+        learned_temperature: scale the reduced feature map by a learned gain e^t before the
+            softmax (t starts at 0), the learned temperature of the soft-argmax of Levine et
+            al., paper 2's ref. [7]; paper 2 names none. A sharper map leaves less probability
+            on the background, which pulls the soft-argmax toward the image centre. Default
+            False: paper 2's network as written.
     """
 
     conv_channels: tuple[int, int, int] = (8, 8, 32)
@@ -74,6 +90,7 @@ class DdmpPlannerConfig:
     start: tuple[float, float, float] = (0.0, 0.0, 0.0)
     goal: tuple[float, float, float] = (0.0, 0.0, 0.0)
     dmp: DmpConfig = field(default_factory=DmpConfig)
+    learned_temperature: bool = False
 
     def __post_init__(self) -> None:
         put = object.__setattr__
@@ -169,12 +186,21 @@ class DdmpNetwork(nn.Module):
         )
         self.register_buffer("forcing_mean", torch.zeros(DDMP_DOFS))
         self.register_buffer("forcing_std", torch.ones(DDMP_DOFS))
+        #: log of the soft-argmax gain (``learned_temperature``), or None.
+        self.log_gain = nn.Parameter(torch.zeros(())) if config.learned_temperature else None
+
+    def vision_parameters(self) -> list[nn.Parameter]:
+        """The parameters before the soft-argmax: the convolutions and the gain (training stage 1)."""
+        return [*self.convs.parameters(), *([self.log_gain] if self.log_gain is not None else [])]
 
     def position(self, images: torch.Tensor) -> torch.Tensor:
         """(B, 3, 200, 200) RGB in [0, 1] -> (B, 2) soft-argmax (x, y) in [-1, 1); convs run once."""
         # channels-last (NHWC) lets oneDNN run the full-resolution 3 x 3 convolutions ~1.6x faster
         features = self.convs((images * 2.0 - 1.0).contiguous(memory_format=torch.channels_last))
-        return spatial_soft_argmax(features.mean(dim=1).float())
+        reduced = features.mean(dim=1).float()
+        if self.log_gain is not None:
+            reduced = reduced * self.log_gain.exp()
+        return spatial_soft_argmax(reduced)
 
     def forcing(self, position: torch.Tensor, clock: torch.Tensor) -> torch.Tensor:
         """Forcing terms (B, N, 3) [m, m, rad] for positions (B, 2) and clock samples (B, N) or (N,)."""
@@ -189,15 +215,26 @@ class DdmpNetwork(nn.Module):
         return (forcing - self.forcing_mean) / self.forcing_std
 
     def forward(
-        self, images: torch.Tensor, clock: torch.Tensor, position: torch.Tensor | None = None
+        self,
+        images: torch.Tensor | None,
+        clock: torch.Tensor,
+        position: torch.Tensor | None = None,
+        index: torch.Tensor | None = None,
     ) -> tuple[torch.Tensor, torch.Tensor]:
-        """Images (B, 3, 200, 200), clock (B, N) or (N,) -> forcing (B, N, 3), position (B, 2).
+        """Images (U, 3, 200, 200), clock (B, N) or (N,) -> forcing (B, N, 3), position (B, 2).
 
-        A given ``position`` (B, 2) replaces the soft-argmax and the convolutions do not run:
+        Without ``index``, U = B: one image per motion. With ``index`` (B,) int64, item b uses
+        the soft-argmax of image ``index[b]``, so the convolutions run once per distinct image
+        of a batch of data points (training, ``train.py``). A given ``position`` (B, 2)
+        replaces the soft-argmax and the convolutions do not run (``images`` may be None):
         training stage 2 feeds the marker position (paper 2, III-A.3).
         """
         if position is None:
+            if images is None:
+                raise LearningInputError("forward: give images or positions.")
             position = self.position(images)
+            if index is not None:
+                position = position[index]
         return self.forcing(position, clock), position
 
     @torch.no_grad()

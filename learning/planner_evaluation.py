@@ -11,9 +11,10 @@ train MAE is over augmented images with dropout on). :func:`plot_gmm_examples` d
 (blue) and demonstrated (green) paths over the virtual images, as paper 1 Fig. 5.
 
 **Deep-DMP planner** (paper 2, IV-C). The soft-argmax position, rescaled from [-1, 1) to
-[0, 200) px, against the object's centre in the image: the mean absolute error [px] in the
-horizontal (column) and vertical (row) directions separately, and the accuracy of paper 2
-eq. 5, Accuracy = (1 - error / 200 px) x 100 [%], laid out as paper 2 Table I by
+[0, 200) px with pixel centres on integer coordinates (``ddmp_planner.position_to_px``, the
+convention of the sets' ``object_px``), against the object's centre in the image: the mean
+absolute error [px] in the horizontal (column) and vertical (row) directions separately, and
+the accuracy of paper 2 eq. 5, Accuracy = (1 - error / 200 px) x 100 [%], laid out as Table I by
 :func:`format_table_i`. The forcing terms are compared with the TP-DMP teacher's (paper 2
 Fig. 9b, :func:`plot_forcing_terms`) by a normalised RMS per DoF,
 NRMS_d = sqrt(mean over motions and samples of (F_d - F^TP_d)^2) / (max F^TP_d - min F^TP_d),

@@ -11,17 +11,37 @@ training trajectory on the test split, the baseline a planner must beat.
 
 **Deep-DMP planner** (paper 2, III-A.3), three stages, each ``epochs`` long unless
 ``stage_epochs`` says otherwise, with Adam (beta 0.9, 0.999, eps 1e-8), MSE and batches of 100
-motions:
+data points:
 
-1. the convolutions through the soft-argmax on the object position, learning rate 1e-3.
-   Paper 2 trains this on images with inserted objects; pass a ``SweepAugmenter`` in insert
-   mode as ``stage1_augmenter`` for that (the object images come from the simulated world);
-   without one it trains on the marker positions of the set;
+1. the convolutions through the soft-argmax on the object position, learning rate 1e-3
+   (optionally halved every ``stage1_decay_every`` epochs down to 1e-4, for small batches).
+   Paper 2 trains this on images with inserted objects (Fig. 5b): with ``stage1_patches`` (an
+   ``.npz`` of RGBA object images, :func:`load_object_patches`; ``tableclean train
+   --stage1-patches``) or a ``stage1_augmenter``, each training motion gives ``stage1_augment``
+   variants per epoch, its own image and images with the marker covered and an object inserted
+   at a random position (``SweepAugmenter`` in insert mode, new positions every epoch); without
+   them it trains on the marker positions of the set;
 2. the fully connected layers on (marker position, s) -> forcing terms, learning rate 0.01
    halved every 20 epochs down to 1e-4;
-3. end to end, learning rate 1e-3 halved every 3 epochs down to 1e-4.
+3. end to end, learning rate ``stage3_lr`` (paper 2: 1e-3) halved every 3 epochs down to 1e-4
+   (or constant when ``stage3_lr`` <= 1e-4).
 
-The forcing terms are compared in units of their per-DoF training standard deviation.
+*The batch* (paper 2: "the batch size for updating the weights is 100"). Paper 2 counts its set
+in data points, 480 per motion (45 motions, 21600 data points), each a clock sample s_n with its
+forcing terms F_n, image and task parameters. So here a D-DMP batch is B data points, not B
+motions. In stages 2 and 3 a data point is one clock sample (motion m, sample n): an epoch
+permutes all M N pairs of the training split and cuts batches of B from that order. The data
+points of one motion share its one stored image, so stage 3 runs the convolutions once per
+distinct motion of the batch and gathers their soft-argmax positions for its data points; the
+loss is the mean over the B data points of the per-DoF MSE. Stage 1 has no clock: its loss is
+the object position of an image, so there a data point is one image (a motion or one of its
+augmented variants) with its object position. ``stage_batches`` sets B per stage; the default
+is ``batch_size`` (100, the paper's) for all three. On a CPU a 100-image stage-1 step costs
+~2.5 s, so ``examples/train_shipped_models.py`` takes smaller stage-1 batches.
+
+The forcing terms are compared in units of their per-DoF training standard deviation. Test
+metrics are means over the test split's data points, computed motion by motion (every motion
+has the same N samples, so the mean over motions of per-motion means is the same number).
 
 **Outputs** in the output folder: ``checkpoint.pt`` (see ``checkpoint.py``), written
 atomically after every epoch; ``metrics.csv``, one row per epoch, rewritten atomically;
@@ -77,7 +97,13 @@ from torch.utils.data import DataLoader, Dataset
 from tqdm import tqdm
 
 from tableclean.errors import CheckpointError, CheckpointMismatchError, LearningInputError, TableCleanError
-from tableclean.learning.augmentation import WipeAugmentationConfig, WipeAugmenter
+from tableclean.learning.augmentation import (
+    ObjectPatch,
+    SweepAugmentationConfig,
+    SweepAugmenter,
+    WipeAugmentationConfig,
+    WipeAugmenter,
+)
 from tableclean.learning.checkpoint import read_checkpoint, write_checkpoint
 from tableclean.learning.ddmp_planner import DdmpNetwork, DdmpPlanner, DdmpPlannerConfig, px_to_position
 from tableclean.learning.demo_dataset import (
@@ -131,6 +157,10 @@ DDMP_SCHEDULES = (
     StageSchedule(1e-3, every=3, factor=0.5, floor=1e-4),
 )
 DDMP_STAGE_NAMES = ("convs", "fc", "end-to-end")
+#: Paper 2, III-A.3: the batch of every D-DMP stage, in data points.
+DDMP_BATCH_PAPER = 100
+#: Motions per forward pass in the D-DMP test passes (bounds memory, not results).
+DDMP_TEST_MOTIONS = 16
 
 
 @dataclass(frozen=True)
@@ -142,7 +172,20 @@ class TrainConfig:
         arch: GMM architecture, ``"small"`` or ``"alexnet"``.
         epochs: GMM epochs; for the D-DMP the epochs of each stage unless ``stage_epochs``.
         stage_epochs: D-DMP epochs of the three stages, or None.
-        batch_size: global batch; None gives 200 (GMM, paper 1) or 100 motions (D-DMP, paper 2).
+        batch_size: global batch; None gives 200 demonstrations (GMM, paper 1) or 100 data points
+            (D-DMP, paper 2: clock samples in stages 2 and 3, images in stage 1; module docstring).
+        stage_batches: D-DMP global batch of each stage in data points, or None: ``batch_size``.
+        stage1_patches: D-DMP: ``.npz`` of RGBA object images (:func:`load_object_patches`) that
+            stage 1 inserts at random positions (paper 2 Fig. 5b); None: no insertion.
+        stage1_augment: D-DMP: variants per training motion in stage 1 with ``stage1_patches``,
+            its own image included (5: each of 4 objects about once per motion and epoch).
+        stage1_decay_every: D-DMP: halve stage 1's learning rate every this many epochs, down
+            to 1e-4; 0 (default): paper 2's constant 1e-3. Paper 2's rate is for batches of 100
+            images; batches of a few images on a CPU have ~10x the gradient noise, which a
+            decaying rate averages out at the end of the stage.
+        stage3_lr: D-DMP: the first learning rate of stage 3 (paper 2: 1e-3), halved every 3
+            epochs down to 1e-4.
+        learned_temperature: D-DMP: a learned soft-argmax gain (``DdmpPlannerConfig``).
         learning_rate: Adam's learning rate of the GMM planner (the D-DMP uses paper 2's schedules).
         gamma: gain of the covariance term of paper 1 eq. 7.
         dropout: GMM dropout on the fully connected layers; None: the architecture's default.
@@ -160,6 +203,12 @@ class TrainConfig:
     epochs: int = 10
     stage_epochs: tuple[int, int, int] | None = None
     batch_size: int | None = None
+    stage_batches: tuple[int, int, int] | None = None
+    stage1_patches: str | None = None
+    stage1_augment: int = 5
+    stage1_decay_every: int = 0
+    stage3_lr: float = 1e-3
+    learned_temperature: bool = False
     learning_rate: float = 1e-3
     gamma: float = GAMMA_PAPER
     dropout: float | None = None
@@ -178,9 +227,19 @@ class TrainConfig:
             object.__setattr__(self, "stage_epochs", tuple(int(e) for e in self.stage_epochs))
             if len(self.stage_epochs) != 3 or min(self.stage_epochs) < 0:
                 raise LearningInputError(f"stage_epochs: expected 3 counts >= 0, got {self.stage_epochs}.")
+        if self.stage_batches is not None:
+            object.__setattr__(self, "stage_batches", tuple(int(b) for b in self.stage_batches))
+            if len(self.stage_batches) != 3 or min(self.stage_batches) < 1:
+                raise LearningInputError(f"stage_batches: expected 3 sizes >= 1, got {self.stage_batches}.")
+        if self.stage1_patches is not None and not Path(self.stage1_patches).is_file():
+            raise LearningInputError(
+                f"stage1_patches: no such file {self.stage1_patches!r}; give an .npz of RGBA object images."
+            )
         checks = (
             ("epochs", self.epochs, 1),
             ("augment_factor", self.augment_factor, 1),
+            ("stage1_augment", self.stage1_augment, 1),
+            ("stage1_decay_every", self.stage1_decay_every, 0),
             ("seed", self.seed, 0),
             ("num_workers", self.num_workers, 0),
             ("plot_every", self.plot_every, 1),
@@ -194,6 +253,8 @@ class TrainConfig:
             raise LearningInputError(f"threads: expected >= 1, got {self.threads}.")
         if not (math.isfinite(self.learning_rate) and self.learning_rate > 0):
             raise LearningInputError(f"learning_rate: expected > 0, got {self.learning_rate}.")
+        if not (math.isfinite(self.stage3_lr) and self.stage3_lr > 0):
+            raise LearningInputError(f"stage3_lr: expected > 0, got {self.stage3_lr}.")
         if not (math.isfinite(self.gamma) and self.gamma >= 0):
             raise LearningInputError(f"gamma: expected >= 0, got {self.gamma}.")
         if self.device not in ("cpu", "cuda", "auto"):
@@ -205,10 +266,25 @@ class TrainConfig:
 
     @property
     def global_batch(self) -> int:
-        """The global batch size in use."""
+        """The global batch size in use: demonstrations (GMM) or data points (D-DMP)."""
         if self.batch_size is not None:
             return self.batch_size
-        return 200 if self.planner == "gmm" else 100
+        return 200 if self.planner == "gmm" else DDMP_BATCH_PAPER
+
+    def batch_of(self, stage: int) -> int:
+        """The global batch of a stage (index 0, 1, 2); :attr:`global_batch` for the GMM."""
+        if self.planner == "ddmp" and self.stage_batches is not None:
+            return self.stage_batches[stage]
+        return self.global_batch
+
+    def stage1_schedule(self) -> StageSchedule:
+        """Stage 1's learning rates: 1e-3 (paper 2), halved every ``stage1_decay_every`` epochs."""
+        return StageSchedule(DDMP_SCHEDULES[0].start, every=self.stage1_decay_every, factor=0.5, floor=1e-4)
+
+    def stage3_schedule(self) -> StageSchedule:
+        """Stage 3's learning rates: ``stage3_lr`` halved every 3 epochs down to 1e-4 (paper 2)."""
+        floor = min(DDMP_SCHEDULES[2].floor, self.stage3_lr)
+        return StageSchedule(self.stage3_lr, every=3, factor=0.5, floor=floor)
 
     @property
     def stages(self) -> tuple[int, ...]:
@@ -226,7 +302,7 @@ class TrainConfig:
         """The architecture config of the planner trained."""
         if self.planner == "gmm":
             return GmmPlannerConfig(arch=self.arch, dropout=self.dropout)  # type: ignore[arg-type]
-        return DdmpPlannerConfig()
+        return DdmpPlannerConfig(learned_temperature=self.learned_temperature)
 
     def to_json(self) -> str:
         """Canonical JSON (sorted keys)."""
@@ -351,7 +427,36 @@ class _Samples(Dataset[tuple[torch.Tensor, ...]]):
         return sample
 
 
-def _loader(samples: _Samples, batches: list[list[int]], workers: int) -> DataLoader[Any]:
+class _DataPoints:
+    """The clock samples of a split's motions as data points (paper 2's unit of the batch).
+
+    Data point i is sample n = i mod N of motion m = i // N. :meth:`take` returns a batch as
+    (motion m (B,) int64, clock s_n (B,), forcing terms F_n (B, 3), object centre (B, 2) [px]);
+    the motions' images stay in ``images`` (M, 3, 200, 200), looked up by m.
+    """
+
+    def __init__(self, motions: _Samples) -> None:
+        rows = [motions[i] for i in range(len(motions))]
+        self.images = torch.stack([r[0] for r in rows])
+        self.clock = torch.stack([r[1] for r in rows])
+        self.forcing = torch.stack([r[2] for r in rows])
+        self.object_px = torch.stack([r[3] for r in rows])
+        self.per_motion = self.clock.shape[1]
+
+    def __len__(self) -> int:
+        return self.clock.shape[0] * self.per_motion
+
+    def take(self, indices: list[int]) -> tuple[torch.Tensor, ...]:
+        index = torch.as_tensor(indices, dtype=torch.long)
+        motion, sample = index // self.per_motion, index % self.per_motion
+        return motion, self.clock[motion, sample], self.forcing[motion, sample], self.object_px[motion]
+
+
+def _loader(
+    samples: _Samples | _DataPoints, batches: list[list[int]], workers: int
+) -> DataLoader[Any] | list[tuple[torch.Tensor, ...]]:
+    if isinstance(samples, _DataPoints):  # in memory already: index the tensors, no DataLoader
+        return [samples.take(b) for b in batches]
     return DataLoader(samples, batch_sampler=batches, num_workers=workers)
 
 
@@ -447,7 +552,7 @@ class _Task(abc.ABC):
         """The parameters that stage ``stage`` optimises (all by default)."""
         return list(self.planner.network.parameters())
 
-    def samples_for(self, stage: int) -> _Samples:
+    def samples_for(self, stage: int) -> _Samples | _DataPoints:
         """The training samples of stage ``stage``."""
         return self.train_samples
 
@@ -558,6 +663,12 @@ class _DdmpTask(_Task):
         test_view = SweepTorchDataset(dataset, "test")
         self.train_samples = _Samples(train_view, transform, len(train_view), True)
         self.test_samples = _Samples(test_view, transform, len(test_view), True)
+        self.train_points = _DataPoints(self.train_samples)
+        if stage1_augmenter is None and config.stage1_patches is not None:
+            stage1_augmenter = SweepAugmenter(
+                load_object_patches(config.stage1_patches),
+                SweepAugmentationConfig(factor=config.stage1_augment, seed=config.seed, mode="insert"),
+            )
         self.stage1_view = (
             SweepTorchDataset(dataset, "train", augmenter=stage1_augmenter) if stage1_augmenter else None
         )
@@ -565,18 +676,12 @@ class _DdmpTask(_Task):
             _Samples(self.stage1_view, transform, len(self.stage1_view), False) if self.stage1_view else None
         )
         if fresh:
-            forcing = np.stack(
-                [
-                    dataset.read_fields(int(i), ("forcing_terms",))["forcing_terms"]
-                    for i in dataset.split("train")
-                ]
-            )
-            network.set_forcing_statistics(forcing)
+            network.set_forcing_statistics(self.train_points.forcing.double().numpy())
 
-    def samples_for(self, stage: int) -> _Samples:
-        if stage == 0 and self.stage1_samples is not None:
-            return self.stage1_samples
-        return self.train_samples
+    def samples_for(self, stage: int) -> _Samples | _DataPoints:
+        if stage == 0:  # images with object positions
+            return self.stage1_samples if self.stage1_samples is not None else self.train_samples
+        return self.train_points  # clock samples
 
     def set_epoch(self, epoch: int) -> None:
         if self.stage1_view is not None:
@@ -586,22 +691,37 @@ class _DdmpTask(_Task):
         network = self.planner.network
         if not isinstance(network, DdmpNetwork):
             raise TypeError("expected a DdmpNetwork")
-        chosen = (network.convs, network.fc, network)[stage]
-        return list(chosen.parameters())
+        if stage == 0:
+            return network.vision_parameters()
+        return list((network.fc if stage == 1 else network).parameters())
 
     def learning_rate(self, stage: int, epoch_in_stage: int) -> float:
+        if stage == 0:
+            return self.config.stage1_schedule().rate(epoch_in_stage)
+        if stage == 2:
+            return self.config.stage3_schedule().rate(epoch_in_stage)
         return DDMP_SCHEDULES[stage].rate(epoch_in_stage)
 
     def step(
         self, model: nn.Module, batch: tuple[torch.Tensor, ...], stage: int
     ) -> tuple[torch.Tensor, list[float]]:
-        images, clock, forcing, object_px = batch
         network = self.planner.network
         if not isinstance(network, DdmpNetwork):
             raise TypeError("expected a DdmpNetwork")
-        target_position = px_to_position(object_px)
-        # stage 2 (index 1): the fully connected layers alone, fed the marker position
-        predicted, position = model(images, clock, target_position if stage == 1 else None)
+        if batch[0].dtype == torch.long:  # data points (motion, s_n, F_n, centre): stages 2 and 3
+            motion, s, forcing, object_px = batch
+            target_position = px_to_position(object_px)
+            if stage == 1:  # the fully connected layers alone, fed the marker position
+                predicted, position = model(None, s[:, None], target_position)
+            else:  # the convolutions once per distinct motion of the batch
+                distinct, inverse = torch.unique(motion, return_inverse=True)
+                images = self.train_points.images[distinct.cpu()].to(s.device)
+                predicted, position = model(images, s[:, None], None, inverse)
+            forcing = forcing[:, None, :]
+        else:  # whole motions (image, (N,) clock, (N, 3) forcing, centre): stage 1 and the tests
+            images, clock, forcing, object_px = batch
+            target_position = px_to_position(object_px)
+            predicted, position = model(images, clock, target_position if stage == 1 else None)
         position_error = (position.detach() - target_position).abs() * 100.0  # [px] on 200 x 200
         if stage == 1:  # the convolutions did not run: no soft-argmax error to report
             position_error = torch.full_like(position_error, math.nan)
@@ -623,6 +743,31 @@ class _DdmpTask(_Task):
         return ("position_error_px", "position_error_col_px", "position_error_row_px", "forcing_nmse")
 
 
+def load_object_patches(path: str | os.PathLike[str]) -> list[ObjectPatch]:
+    """The object images of an ``.npz``: arrays ``patch_0``, ``patch_1``, ... of (h, w, 4) uint8 RGBA.
+
+    Args:
+        path: the file (``np.savez`` of the RGBA arrays; alpha 0 outside the object).
+
+    Returns:
+        One :class:`~tableclean.learning.augmentation.ObjectPatch` per array, in index order.
+
+    Raises:
+        LearningInputError: an unreadable file, no ``patch_<k>`` arrays, or a bad array.
+    """
+    try:
+        with np.load(path, allow_pickle=False) as archive:
+            arrays = {name: archive[name] for name in archive.files}
+    except (OSError, ValueError) as exc:
+        raise LearningInputError(f"{path}: cannot be read as an .npz of object images ({exc}).") from exc
+    names = sorted((n for n in arrays if n.startswith("patch_")), key=lambda n: int(n.split("_")[1]))
+    if not names:
+        raise LearningInputError(
+            f"{path}: expected arrays patch_0, patch_1, ... (RGBA); got {sorted(arrays)}."
+        )
+    return [ObjectPatch.from_rgba(arrays[name]) for name in names]
+
+
 # --------------------------------------------------------------------------- the loop
 
 
@@ -636,13 +781,22 @@ def _stage_of(stages: Sequence[int], epoch: int) -> tuple[int, int]:
     return len(stages) - 1, epoch - (start - stages[-1])
 
 
+def _same_architecture(saved: object, config: TrainConfig) -> bool:
+    """The checkpoint's architecture, read with today's defaults for newer fields, is this run's."""
+    mine = config.planner_config()
+    try:
+        return isinstance(saved, str) and type(mine).from_json(saved) == mine
+    except (TypeError, ValueError, TableCleanError):
+        return False
+
+
 def _check_resumable(
     payload: dict[str, Any], config: TrainConfig, record: dict[str, Any], path: Path
 ) -> None:
     problems = []
     if payload.get("planner") != config.planner:
         problems.append(f"planner {payload.get('planner')!r} != {config.planner!r}")
-    elif payload.get("planner_config") != config.planner_config().to_json():
+    elif not _same_architecture(payload.get("planner_config"), config):
         problems.append(
             f"architecture {payload.get('planner_config')} != {config.planner_config().to_json()}"
         )
@@ -652,10 +806,13 @@ def _check_resumable(
         saved = {}
     mine = asdict(config)
     free = set(RUNTIME_FIELDS) | ({"epochs"} if config.planner == "gmm" else set())
+    # a field newer than the checkpoint counts as its default, which reproduces the older runs
+    defaults = asdict(TrainConfig(planner=config.planner))
     for name in (f.name for f in fields(TrainConfig)):
         if name in free:
             continue
-        theirs = saved.get(name)
+        theirs = saved.get(name, defaults[name]) if saved else None
+        theirs = list(theirs) if isinstance(theirs, tuple) else theirs
         ours = list(mine[name]) if isinstance(mine[name], tuple) else mine[name]
         if theirs != ours:
             problems.append(f"{name} {theirs!r} != {ours!r}")
@@ -766,12 +923,11 @@ def train(
         torch.manual_seed(config.seed * 1_000_003 + epoch * 1009 + ranks.rank)
         task.set_epoch(epoch)
         samples = task.samples_for(stage)
-        batches = epoch_batches(
-            len(samples), config.global_batch, config.seed, epoch, ranks.rank, ranks.world
-        )
-        global_sizes = [
-            len(b) for b in epoch_batches(len(samples), config.global_batch, config.seed, epoch, 0, 1)
-        ][: len(batches)]
+        batch_size = config.batch_of(stage)
+        batches = epoch_batches(len(samples), batch_size, config.seed, epoch, ranks.rank, ranks.world)
+        global_sizes = [len(b) for b in epoch_batches(len(samples), batch_size, config.seed, epoch, 0, 1)][
+            : len(batches)
+        ]
         network.train()
         sums = [0.0] * (2 + len(names))
         for batch, global_size in zip(
@@ -792,10 +948,8 @@ def train(
         test_sums = [0.0] * (2 + len(names))
         test_indices = list(range(len(task.test_samples)))[ranks.rank :: ranks.world]
         with torch.no_grad():
-            chunks = [
-                test_indices[i : i + config.global_batch]
-                for i in range(0, len(test_indices), config.global_batch)
-            ]
+            chunk = config.global_batch if config.planner == "gmm" else DDMP_TEST_MOTIONS
+            chunks = [test_indices[i : i + chunk] for i in range(0, len(test_indices), chunk)]
             for batch in _loader(task.test_samples, chunks, config.num_workers):
                 batch = tuple(t.to(ranks.device) for t in batch)
                 loss_sum, metrics = task.step(network, batch, stage)
@@ -858,7 +1012,26 @@ def add_train_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--arch", choices=("small", "alexnet"), default="small", help="GMM network")
     parser.add_argument("--epochs", type=int, default=10, help="epochs (D-DMP: per stage) (default 10)")
     parser.add_argument("--stage-epochs", type=int, nargs=3, help="D-DMP epochs of stages 1, 2, 3")
-    parser.add_argument("--batch-size", type=int, help="global batch (default 200 GMM, 100 D-DMP)")
+    parser.add_argument(
+        "--batch-size", type=int, help="global batch (default 200 GMM demos, 100 D-DMP data points)"
+    )
+    parser.add_argument("--stage-batches", type=int, nargs=3, help="D-DMP batches of stages 1, 2, 3")
+    parser.add_argument(
+        "--stage1-patches", help="D-DMP: .npz of RGBA object images that stage 1 inserts (paper 2 Fig. 5b)"
+    )
+    parser.add_argument(
+        "--stage1-augment", type=int, default=5, help="D-DMP stage-1 variants per motion (default 5)"
+    )
+    parser.add_argument(
+        "--stage1-decay-every",
+        type=int,
+        default=0,
+        help="D-DMP: halve stage 1's lr every N epochs (0: never)",
+    )
+    parser.add_argument("--stage3-lr", type=float, default=1e-3, help="D-DMP stage-3 first lr (default 1e-3)")
+    parser.add_argument(
+        "--learned-temperature", action="store_true", help="D-DMP: learn a soft-argmax gain (Levine et al.)"
+    )
     parser.add_argument("--lr", type=float, default=1e-3, help="GMM Adam learning rate (default 1e-3)")
     parser.add_argument("--gamma", type=float, default=GAMMA_PAPER, help="paper-1 loss gamma (default 100)")
     parser.add_argument("--dropout", type=float, help="GMM dropout (default 0.5 alexnet, 0 small)")
@@ -881,6 +1054,12 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         epochs=args.epochs,
         stage_epochs=tuple(args.stage_epochs) if args.stage_epochs else None,
         batch_size=args.batch_size,
+        stage_batches=tuple(args.stage_batches) if args.stage_batches else None,
+        stage1_patches=args.stage1_patches,
+        stage1_augment=args.stage1_augment,
+        stage1_decay_every=args.stage1_decay_every,
+        stage3_lr=args.stage3_lr,
+        learned_temperature=args.learned_temperature,
         learning_rate=args.lr,
         gamma=args.gamma,
         dropout=args.dropout,

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 import torch
@@ -28,8 +30,9 @@ def test_soft_argmax_finds_a_one_hot_peak(row: int, col: int) -> None:
     feature = torch.zeros(1, SIZE, SIZE, dtype=torch.float64)
     feature[0, row, col] = 50.0  # a logit far above the rest: softmax puts ~all mass there
     position = spatial_soft_argmax(feature)
-    np.testing.assert_allclose(position.numpy(), [[(row - 100) / 100, (col - 100) / 100]], atol=0.5 / 100)
-    np.testing.assert_allclose(position_to_px(position).numpy(), [[col, row]], atol=0.5)
+    # paper 2 eqs. 3-4: M_x(k, l) = (k - 100) / 100 exactly, so pixel k maps back to k, not k + 1/2
+    np.testing.assert_allclose(position.numpy(), [[(row - 100) / 100, (col - 100) / 100]], atol=1e-12)
+    np.testing.assert_allclose(position_to_px(position).numpy(), [[col, row]], atol=1e-9)
 
 
 @settings(max_examples=30, deadline=None)
@@ -40,7 +43,9 @@ def test_soft_argmax_finds_the_centre_of_a_gaussian_map_to_half_a_pixel(
     rows, cols = np.meshgrid(np.arange(SIZE), np.arange(SIZE), indexing="ij")
     log_gaussian = -((rows - row) ** 2 + (cols - col) ** 2) / (2 * sigma**2)
     position = spatial_soft_argmax(torch.as_tensor(log_gaussian)[None])
-    np.testing.assert_allclose(position_to_px(position).numpy()[0], [col, row], atol=0.5)
+    # pixel centres at integer coordinates (OpenCV's, and sim's ``object_px``): a sampled Gaussian
+    # of sigma >= 1 px has its centroid at its centre to ~1e-8 px, so no half-pixel shift hides here
+    np.testing.assert_allclose(position_to_px(position).numpy()[0], [col, row], atol=0.01)
     back = px_to_position(position_to_px(position))
     torch.testing.assert_close(back, position)
 
@@ -64,6 +69,36 @@ def test_network_runs_the_convolutions_once_per_image_for_all_480_clock_samples(
     first = network.convs[0]
     assert isinstance(first, torch.nn.Conv2d) and first.weight.grad is not None
     assert float(first.weight.grad.abs().sum()) > 0
+
+
+def test_forward_gathers_each_data_points_soft_argmax_from_its_image() -> None:
+    torch.manual_seed(0)
+    network = DdmpNetwork(DdmpPlannerConfig()).eval()
+    images = torch.rand(2, 3, SIZE, SIZE)
+    index = torch.tensor([1, 0, 1, 1])
+    clock = torch.rand(4, 1)
+    with torch.no_grad():
+        forcing, position = network(images, clock, None, index)
+        alone = network.position(images)
+    torch.testing.assert_close(position, alone[index])
+    torch.testing.assert_close(forcing, network.forcing(alone[index], clock))
+    assert forcing.shape == (4, 1, 3)
+
+
+def test_learned_temperature_scales_the_map_before_the_soft_argmax() -> None:
+    torch.manual_seed(0)
+    plain = DdmpNetwork(DdmpPlannerConfig())
+    assert plain.log_gain is None and "log_gain" not in plain.state_dict()  # paper 2 as written
+    tempered = DdmpNetwork(DdmpPlannerConfig(learned_temperature=True))
+    tempered.load_state_dict({**plain.state_dict(), "log_gain": torch.tensor(np.log(10.0))})
+    assert any(p is tempered.log_gain for p in tempered.vision_parameters())
+    images = torch.rand(2, 3, SIZE, SIZE)
+    with torch.no_grad():
+        reduced = plain.convs(images * 2.0 - 1.0).mean(dim=1)
+        torch.testing.assert_close(tempered.position(images), spatial_soft_argmax(10.0 * reduced))
+    # a config written before the option reads as paper 2's network
+    old = {k: v for k, v in json.loads(DdmpPlannerConfig().to_json()).items() if k != "learned_temperature"}
+    assert DdmpPlannerConfig.from_json(json.dumps(old)) == DdmpPlannerConfig()
 
 
 def test_given_position_skips_the_convolutions() -> None:

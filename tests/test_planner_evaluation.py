@@ -151,6 +151,34 @@ def test_ddmp_evaluation_finds_a_bright_spot_and_predicts_at_the_teacher_clock()
         evaluate_ddmp(planner, images, truth, clock)
 
 
+def test_ddmp_evaluation_puts_pixel_centres_on_integer_coordinates() -> None:
+    """The px of Table I: soft-argmax (x, y) -> (column, row) with pixel k centred on k.
+
+    That is the convention of the data sets' ``object_px`` (OpenCV's: the sweep camera maps
+    frame pixel u to (u - 160 + 0.5) 200 / 480 - 0.5). A 2 x 2 bright block over rows r, r + 1
+    and columns c, c + 1 is centred on (c + 0.5, r + 0.5); a half-pixel slip in the conversion
+    would show as 0.5 px here.
+    """
+    planner = DdmpPlanner(DdmpPlannerConfig())
+    with torch.no_grad():  # a network whose feature map is the image brightness, sharpened
+        convs = [layer for layer in planner.network.convs if isinstance(layer, torch.nn.Conv2d)]
+        for layer in convs:
+            layer.weight.zero_()
+            layer.bias.zero_()  # type: ignore[union-attr]
+            layer.weight[:, :, 1, 1] = 1.0
+        convs[0].weight[:, :, 1, 1] = 20.0
+        convs[0].bias.fill_(20.0)  # type: ignore[union-attr]
+    corners = np.array([[20, 170], [57, 101], [150, 33], [188, 188]])  # (column, row) of the block
+    images = np.zeros((len(corners), 200, 200, 3), dtype=np.uint8)
+    for image, (col, row) in zip(images, corners, strict=True):
+        image[row : row + 2, col : col + 2] = 255
+    result = evaluate_ddmp(planner, images, corners + 0.5)
+    np.testing.assert_allclose(result.position_px, corners + 0.5, atol=1e-3)
+    assert result.position.error_px.max() < 1e-3
+    shifted = evaluate_ddmp(planner, images, corners + 1.0)
+    np.testing.assert_allclose(shifted.position.error_px, [0.5, 0.5], atol=1e-3)
+
+
 def test_figures_are_written_as_png(tmp_path: Path) -> None:
     paths = _paths(4, seed=3)
     images = np.full((4, 240, 320, 3), 200, dtype=np.uint8)

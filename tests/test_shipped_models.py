@@ -53,6 +53,17 @@ def test_shipped_models_are_small_and_carry_their_settings() -> None:
         assert any(key.startswith("train_") for key in record["metrics"])
         assert any(key.startswith("test_") for key in record["metrics"])
     assert total < 8 * 2**20, f"the shipped models take {total / 2**20:.1f} MiB"
+    ddmp = _record("ddmp")["train_config"]
+    assert ddmp["stage1_patches"] is not None  # stage 1 on inserted objects (paper 2 Fig. 5b)
+    assert ddmp["stage_batches"][1:] == [100, 100]  # paper 2's batch of 100 data points
+
+
+def test_shipped_ddmp_met_issue_7_targets_on_its_test_split() -> None:
+    """Marker < 1.5 px horizontal and < 3 px vertical; forcing NRMS < 5 % per DoF (x, y, yaw)."""
+    metrics = _record("ddmp")["metrics"]
+    assert metrics["test_error_h_px"] < 1.5 and metrics["test_error_v_px"] < 3.0
+    for dof in ("x", "y", "yaw"):
+        assert metrics[f"test_forcing_nrms_{dof}"] < 0.05, dof
 
 
 @pytest.mark.parametrize("name", SHIPPED)

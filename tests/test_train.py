@@ -17,12 +17,21 @@ import torch
 
 from tableclean.cli import main as cli_main
 from tableclean.errors import CheckpointError, CheckpointMismatchError, LearningInputError
+from tableclean.learning.augmentation import cover_marker, paste_object
 from tableclean.learning.checkpoint import read_checkpoint, write_checkpoint
-from tableclean.learning.ddmp_planner import DdmpNetwork, DdmpPlannerConfig
-from tableclean.learning.demo_dataset import DatasetWriter, SplitConfig, SweepDemo, WipeDemo
+from tableclean.learning.ddmp_planner import DdmpNetwork, DdmpPlanner, DdmpPlannerConfig
+from tableclean.learning.demo_dataset import DatasetWriter, DemoDataset, SplitConfig, SweepDemo, WipeDemo
 from tableclean.learning.gmm_planner import GmmPlanner
 from tableclean.learning.planner import load
-from tableclean.learning.train import DDMP_SCHEDULES, TrainConfig, epoch_batches, train
+from tableclean.learning.planner_evaluation import evaluate_ddmp, load_split
+from tableclean.learning.train import (
+    DDMP_SCHEDULES,
+    TrainConfig,
+    _DdmpTask,
+    epoch_batches,
+    load_object_patches,
+    train,
+)
 
 TABLE_RGB = (206, 184, 150)
 PX_PER_M = 240.0  # virtual camera, paper 1 eq. 3
@@ -230,7 +239,7 @@ def test_epoch_batches_split_each_global_batch_across_ranks() -> None:
 
 def test_ddmp_trains_in_three_stages_with_paper_schedules(sweep_set: Path, tmp_path: Path) -> None:
     result = train(
-        TrainConfig(planner="ddmp", stage_epochs=(1, 2, 1), batch_size=4, threads=2),
+        TrainConfig(planner="ddmp", stage_epochs=(1, 2, 1), stage_batches=(4, 100, 100), threads=2),
         sweep_set,
         tmp_path / "all",
         progress=False,
@@ -248,7 +257,7 @@ def test_ddmp_trains_in_three_stages_with_paper_schedules(sweep_set: Path, tmp_p
     fresh = DdmpNetwork(DdmpPlannerConfig()).state_dict()
     runs = {}
     for stages, trained in (((46, 0, 0), "convs"), ((0, 40, 0), "fc")):
-        config = TrainConfig(planner="ddmp", stage_epochs=stages, batch_size=7, threads=2)
+        config = TrainConfig(planner="ddmp", stage_epochs=stages, stage_batches=(7, 100, 100), threads=2)
         runs[trained] = train(config, sweep_set, tmp_path / trained, progress=False).history
         model = weights(tmp_path / trained / "checkpoint.pt")
         for name, value in model.items():
@@ -260,6 +269,80 @@ def test_ddmp_trains_in_three_stages_with_paper_schedules(sweep_set: Path, tmp_p
     assert runs["convs"][-1]["test_position_error_px"] < 1.0
     # stage 2: the fully connected layers learn forcing terms from the marker position
     assert runs["fc"][-1]["test_forcing_nmse"] < 0.5 * runs["fc"][0]["test_forcing_nmse"]
+
+
+def test_ddmp_batches_count_clock_samples_as_paper2(sweep_set: Path) -> None:
+    assert TrainConfig(planner="ddmp").global_batch == 100  # paper 2: 100 data points
+    config = TrainConfig(planner="ddmp", stage_batches=(4, 100, 50))
+    assert [config.batch_of(stage) for stage in range(3)] == [4, 100, 50]
+    dataset = DemoDataset(sweep_set, SweepDemo)
+    task = _DdmpTask(config, dataset, True, None)
+    motions = len(dataset.split("train"))
+    assert len(task.samples_for(0)) == motions  # stage 1: images with their object position
+    assert len(task.samples_for(1)) == len(task.samples_for(2)) == motions * 480  # clock samples
+    # a batch of data points scores as the motions it samples: all 480 samples of motion 2
+    points = task.samples_for(2)
+    batch = points.take([2 * 480 + n for n in range(480)][::-1])  # type: ignore[union-attr]
+    network = task.planner.network.eval()
+    with torch.no_grad():
+        loss, metrics = task.step(network, batch, 2)
+        whole = tuple(t[None] for t in task.train_samples[2])
+        motion_loss, motion_metrics = task.step(network, whole, 2)
+    assert float(loss) / 480 == pytest.approx(float(motion_loss), rel=1e-5)
+    assert metrics[0] / 480 == pytest.approx(motion_metrics[0], rel=1e-5)  # the same soft-argmax
+    assert TrainConfig(planner="ddmp", stage3_lr=1e-4).stage3_schedule().rate(30) == 1e-4
+    assert TrainConfig(planner="ddmp").stage1_schedule().rate(500) == 1e-3  # paper 2: constant
+    decaying = TrainConfig(planner="ddmp", stage1_decay_every=15).stage1_schedule()
+    assert [decaying.rate(e) for e in (14, 15, 45, 500)] == pytest.approx([1e-3, 5e-4, 1.25e-4, 1e-4])
+    with pytest.raises(LearningInputError, match="stage_batches"):
+        TrainConfig(planner="ddmp", stage_batches=(4, 0, 100))
+
+
+def red_disc_patches(path: Path) -> Path:
+    yy, xx = np.mgrid[-6:7, -6:7]
+    rgba = np.zeros((13, 13, 4), np.uint8)
+    rgba[..., :3] = (200, 30, 30)
+    rgba[..., 3] = np.where(yy**2 + xx**2 <= 25, 255, 0)
+    np.savez(path, patch_0=rgba)
+    return path
+
+
+def test_ddmp_stage1_inserts_objects_from_the_command_line(
+    sweep_set: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Paper 2 Fig. 5b: stage 1 with inserted objects finds them anywhere; without, it cannot."""
+    patches = red_disc_patches(tmp_path / "objects.npz")
+    assert len(load_object_patches(patches)) == 1
+    common = ["train", "--planner", "ddmp", "--data", str(sweep_set), "--threads", "2", "--no-progress"]
+    stage1 = ["--stage-epochs", "60", "0", "0", "--stage-batches", "7", "100", "100"]
+    inserted = [*common, *stage1, "--stage1-patches", str(patches), "--stage1-augment", "3"]
+    assert cli_main([*inserted, "--out", str(tmp_path / "inserted")]) == 0
+    assert cli_main([*common, *stage1, "--out", str(tmp_path / "plain")]) == 0
+    assert "trained ddmp for 60 epochs" in capsys.readouterr().out
+    recorded = read_checkpoint(tmp_path / "inserted" / "checkpoint.pt")["train_config"]
+    assert TrainConfig.from_json(recorded).stage1_patches == str(patches)
+    # the unseen test motions with the marker covered and the disc put somewhere else
+    test = load_split(DemoDataset(sweep_set, SweepDemo), "test", ("image", "object_px"))
+    rng = np.random.default_rng(5)
+    disc = load_object_patches(patches)[0]
+    images, centres = [], []
+    for image, centre in zip(test["image"], test["object_px"], strict=True):
+        covered = cover_marker(image, centre, 10.0)
+        moved, placed = paste_object(covered, disc, rng.uniform(30, 170, 2))
+        images.append(moved)
+        centres.append(placed)
+    errors = {}
+    for run in ("inserted", "plain"):
+        planner = load(tmp_path / run / "checkpoint.pt")
+        assert isinstance(planner, DdmpPlanner)
+        errors[run] = evaluate_ddmp(planner, np.stack(images), np.stack(centres))
+    assert errors["inserted"].position.error_px.max() < 3.0
+    assert errors["plain"].position.error_px.max() > 4 * errors["inserted"].position.error_px.max()
+    with pytest.raises(LearningInputError, match="patch_0"):
+        np.savez(tmp_path / "empty.npz", other=np.zeros(3))
+        load_object_patches(tmp_path / "empty.npz")
+    with pytest.raises(LearningInputError, match="no such file"):
+        TrainConfig(planner="ddmp", stage1_patches=str(tmp_path / "missing.npz"))
 
 
 def test_two_process_torchrun_matches_one_process(wipe_set: Path, tmp_path: Path) -> None:

@@ -36,5 +36,8 @@ def tiny_ddmp_checkpoint() -> Path:
     root = Path(_FOLDER.name)
     data = root / "sweep20.h5"
     generate_sweep_dataset(data, 20, 0, progress=False)
-    config = TrainConfig(planner="ddmp", stage_epochs=(2, 15, 1), batch_size=14, seed=0, threads=1)
+    # batches of the 14 training motions: 14 images in stage 1, their 14 x 480 clock samples after
+    config = TrainConfig(
+        planner="ddmp", stage_epochs=(2, 15, 1), stage_batches=(14, 6720, 6720), seed=0, threads=1
+    )
     return train(config, data, root / "ddmp", progress=False).checkpoint
