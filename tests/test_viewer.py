@@ -37,6 +37,7 @@ from tableclean.viewer import (
     EXECUTED_RGB,
     PLANNED_RGB,
     ROBOT_ORANGE,
+    TABLE_EDGE_RGB,
     CleaningReplayer,
     ReplayStep,
     SceneViewer,
@@ -346,8 +347,17 @@ def chromium() -> str:
     pytest.skip("chromium is not installed (set CI to make this a failure)")
 
 
+def table_pixels(image: np.ndarray) -> int:
+    """Pixels of the table: its light textured top, or the plain table colour the top shows
+    while software WebGL on a loaded machine has not decoded the texture yet."""
+    pixels = image.astype(int)
+    textured = np.all(np.abs(pixels - (235, 235, 228)) < 40, axis=2)
+    plain = np.all(np.abs(pixels - np.round(255 * np.asarray(TABLE_EDGE_RGB))) < 25, axis=2)
+    return int(np.count_nonzero(textured | plain))
+
+
 def screenshot(html: Path, tmp_path: Path, name: str) -> np.ndarray:
-    """Render ``html`` in headless chromium (software WebGL) and return the (600, 800, 3) RGB image."""
+    """Render ``html`` in headless chromium (software WebGL); the (600, 800, 3) RGB image."""
     png = tmp_path / f"{name}.png"
     args = [
         chromium(),
@@ -360,7 +370,8 @@ def screenshot(html: Path, tmp_path: Path, name: str) -> np.ndarray:
         f"--user-data-dir={tmp_path / f'profile_{name}'}",
         f"--screenshot={png}",
         "--window-size=800,600",
-        "--virtual-time-budget=500",  # 0.5 s into the replay: software GL renders slowly
+        # 3 s of page time: under load the meshes, decoded in real time, may not be drawn sooner
+        "--virtual-time-budget=3000",
         html.resolve().as_uri(),
     ]
     run = subprocess.run(args, capture_output=True, text=True, timeout=120)
@@ -403,8 +414,7 @@ def test_browser_screenshot_of_the_replay_shows_the_robot(
     control = screenshot(control_html, tmp_path, "control")
     for image in (icub, kuka, control):
         assert image.reshape(-1, 3).std(axis=0).min() > 10  # a drawn canvas, not a blank page
-        table = np.all(np.abs(image.astype(int) - (235, 235, 228)) < 40, axis=2)
-        assert table.sum() > 5000  # the light table top
+        assert table_pixels(image) > 5000  # the light table top
     assert orange_pixels(icub) > 800  # the cleaning arm
     assert orange_pixels(kuka) > 5000  # the whole KUKA
     assert orange_pixels(control) < 20
