@@ -956,6 +956,7 @@ def add_experiment_paper2_arguments(parser: argparse.ArgumentParser) -> None:
         "--out", default="out/experiment_paper2", help="folder for the table, JSON and figures"
     )
     parser.add_argument("--json", action="store_true", help="print the results JSON instead of the table")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument(
         "--quick",
         action="store_true",
@@ -983,7 +984,9 @@ def run_experiment_paper2(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     total = len(config.conditions) * len(METHODS) * config.trials
-    with tqdm(total=total, desc="experiment paper2", unit="sweep", disable=None) as bar:
+    with tqdm(
+        total=total, desc="experiment paper2", unit="sweep", disable=True if args.no_progress else None
+    ) as bar:
 
         def advance(r: TrialResult) -> None:
             bar.set_postfix_str(f"{r.condition} {r.method}", refresh=False)
