@@ -9,7 +9,7 @@ regenerates and checks. Data and runs go to ``--work``; a rerun resumes them. Th
 stage 1 inserts object images cut from marker-free renders of fresh scenes (paper 2 Fig. 5b,
 ``objects.npz``).
 
-    python examples/train_shipped_models.py            # models/ (~30 min on 2 cores: GMM 17, D-DMP 8-15)
+    python examples/train_shipped_models.py            # models/ (GMM 36 epochs: 85 min on 2 loaded cores; D-DMP 6-15)
     python examples/train_shipped_models.py --quick    # tiny sets, 1 epoch, into out/quick_models
 """
 
@@ -40,7 +40,7 @@ DDMP_OPTIONS = (
     " --learned-temperature"
 )
 FULL = {
-    "gmm_small": ("gmm", "wipe", 659, "--epochs 12 --batch-size 50 --augment 21 --workers 2 --threads 1"),
+    "gmm_small": ("gmm", "wipe", 659, "--epochs 36 --batch-size 50 --augment 21 --workers 2 --threads 1"),
     "ddmp": ("ddmp", "sweep", 50, f"{DDMP_OPTIONS} --threads 1"),
 }
 QUICK = {
