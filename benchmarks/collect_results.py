@@ -4,7 +4,7 @@ Each benchmark prints one flat JSON object as its last line of output. This scri
 them one after the other (each in its own process, one OpenBLAS thread, as the tests
 run), and writes ``benchmarks/RESULTS.md``: the machine's description, then one table
 with every figure of every benchmark, its ratios against peer libraries (keys with
-``speedup``, ``_vs_`` or ``ratio``) marked. A benchmark that fails is listed with its
+``speedup`` or ``ratio``) marked. A benchmark that fails is listed with its
 error and the others still run; the exit status is then 1.
 
     python benchmarks/collect_results.py                  # all, into benchmarks/RESULTS.md
@@ -25,7 +25,7 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 #: Keys whose values are ratios against a peer run in the same process.
-RATIO_MARKERS = ("speedup", "_vs_", "ratio")
+RATIO_MARKERS = ("speedup", "ratio")
 
 
 @dataclass(frozen=True)
@@ -106,7 +106,7 @@ def markdown(results: list[BenchResult]) -> str:
     lines = ["# Benchmark results", "", "Made by `make bench` (`benchmarks/collect_results.py`).", ""]
     lines += [*machine_description(), ""]
     lines += [
-        "Ratios (bold) compare against a peer library or a second method timed in the same run, ",
+        "Ratios (bold) compare against a peer library or a second method timed in the same run,",
         "so they hold better than the absolute times on a shared machine.",
         "",
         "| benchmark | figure | value |",
