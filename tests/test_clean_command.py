@@ -136,3 +136,16 @@ def test_bad_input_gives_the_package_error(
     err = capsys.readouterr().err
     assert err.startswith(f"tableclean {argv[0]}: error: ")
     assert message in err
+
+
+def test_clean_and_sweep_write_a_replay_with_html(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    clean_html, sweep_html = tmp_path / "clean.html", tmp_path / "sweep.html"
+    argv = ["clean", "--seed", "1", "--reps", "1", "--json", "--html", str(clean_html)]
+    assert main([*argv, "--checkpoint", str(tiny_gmm_checkpoint())]) == 0
+    assert str(clean_html) in json.loads(capsys.readouterr().out)["outputs"]
+    argv = ["sweep", "--json", "--html", str(sweep_html), "--checkpoint", str(tiny_ddmp_checkpoint())]
+    assert main(argv) == 0
+    assert str(sweep_html) in json.loads(capsys.readouterr().out)["outputs"]
+    for html in (clean_html, sweep_html):
+        text = html.read_text()
+        assert "<html" in text[:1000].lower() and len(text) > 100_000  # the viewer and the scene inline
