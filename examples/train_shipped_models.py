@@ -9,7 +9,7 @@ regenerates and checks. Data and runs go to ``--work``; a rerun resumes them. Th
 stage 1 inserts object images cut from marker-free renders of fresh scenes (paper 2 Fig. 5b,
 ``objects.npz``).
 
-    python examples/train_shipped_models.py            # models/ (GMM 36 epochs: 85 min on 2 loaded cores; D-DMP 6-15)
+    python examples/train_shipped_models.py            # models/ (over an hour on 2 cores, mostly the GMM)
     python examples/train_shipped_models.py --quick    # tiny sets, 1 epoch, into out/quick_models
 """
 

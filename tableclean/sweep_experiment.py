@@ -56,7 +56,6 @@ import itertools
 import json
 import math
 import time
-import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -480,15 +479,9 @@ class _Method:
 def _execute(
     pipeline: SweepPipeline, planned: FloatArray, hand: HandDisturbance | None
 ) -> tuple[FloatArray, _Push]:
-    """Track ``planned`` (N, 3) with the pipeline's KUKA and push: steps 5-6 of SweepPipeline.run."""
-    dt = pipeline.duration / (len(planned) - 1)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", UserWarning)  # clipped points are counted by the tracker
-        tracked = pipeline.tracker.track(planned, pipeline.scene.table.height, dt=dt)
-    wipe = tracked.wipe
-    poses = np.array([pipeline.robot.tool_pose(q) for q in tracked.q[wipe]])
-    executed = np.column_stack([poses[:, 0, 3], poses[:, 1, 3], np.arctan2(poses[:, 1, 0], poses[:, 0, 0])])
-    contact = tracked.normal_forces[wipe] > 0
+    """Track ``planned`` (N, 3) with the pipeline's KUKA (:meth:`SweepPipeline.track`) and push."""
+    tracked, executed = pipeline.track(planned)
+    contact = tracked.normal_forces[tracked.wipe] > 0
     return executed, _push(pipeline.scene, executed, contact, hand, len(executed))
 
 

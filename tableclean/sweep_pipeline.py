@@ -43,7 +43,7 @@ from tableclean.cleaning_pipeline import (
     load_planner_of_kind,
     planner_checkpoint_help,
 )
-from tableclean.control.trajectory_tracker import TrajectoryTracker
+from tableclean.control.trajectory_tracker import TrackedTrajectory, TrajectoryTracker
 from tableclean.errors import CheckpointError, OutOfReachError, SceneError, TrajectoryInputError
 from tableclean.learning.planner import Planner, PlanOptions
 from tableclean.robots import load_robot
@@ -242,6 +242,32 @@ class SweepPipeline:
         self.duration = self.config.tau * teacher.tau
         self.tracker = TrajectoryTracker(self.robot)
 
+    def track(self, planned: FloatArray) -> tuple[TrackedTrajectory, FloatArray]:
+        """Track a planned brush path over the sweep's duration, on the table.
+
+        Args:
+            planned: (N, 3) brush path (x, y [m], yaw [rad]) at instants uniform over
+                :attr:`duration`.
+
+        Returns:
+            The tracker's result, and the executed (M, 3) brush path (x, y, yaw) over its wipe
+            samples, from the forward kinematics of the tracked joints.
+
+        Raises:
+            TrackingError: the tracking QP failed.
+            UnsafeCommandError: the tracked motion failed the safety check.
+        """
+        dt = self.duration / (len(planned) - 1)
+        with warnings.catch_warnings():
+            # points out of reach are clipped and counted in the result
+            warnings.simplefilter("ignore", UserWarning)
+            tracked = self.tracker.track(planned, self.scene.table.height, dt=dt)
+        poses = np.array([self.robot.tool_pose(q) for q in tracked.q[tracked.wipe]])
+        executed = np.column_stack(
+            [poses[:, 0, 3], poses[:, 1, 3], np.arctan2(poses[:, 1, 0], poses[:, 0, 0])]
+        )
+        return tracked, executed
+
     def run(self) -> SweepOutcome:
         """Render, plan, track and push (see the module docstring).
 
@@ -254,16 +280,8 @@ class SweepPipeline:
         image = render_sweep_image(scene)
         plan = self.planner.plan(image, PlanOptions(start=self.start, goal=self.goal, tau=self.duration))
         planned = np.asarray(plan.trajectory, dtype=float)
-        dt = self.duration / (len(planned) - 1)
-        with warnings.catch_warnings():
-            # points out of reach are clipped and counted in the result
-            warnings.simplefilter("ignore", UserWarning)
-            tracked = self.tracker.track(planned, scene.table.height, dt=dt)
+        tracked, executed = self.track(planned)
         wipe = tracked.wipe
-        poses = np.array([self.robot.tool_pose(q) for q in tracked.q[wipe]])
-        executed = np.column_stack(
-            [poses[:, 0, 3], poses[:, 1, 3], np.arctan2(poses[:, 1, 0], poses[:, 0, 0])]
-        )
         result = sweep(scene, BrushPath(executed, tracked.normal_forces[wipe] > 0))
         errors = tracked.position_errors[wipe]
         return SweepOutcome(
