@@ -47,6 +47,13 @@ QUICK = {
     "gmm_small": ("gmm", "wipe", 16, "--epochs 1 --batch-size 8 --threads 1"),
     "ddmp": ("ddmp", "sweep", 6, "--stage-epochs 1 1 1 --stage-batches 2 100 100 --threads 1"),
 }
+#: ``tableclean generate`` options per model. The GMM's teacher has a habit: it always starts a wipe
+#: at the same end and steps to the same side. The default teacher picks both at random, and the
+#: GMR path, a conditional mean, averages the four orders into a short stroke at the stain's centre
+#: (one pass of the mean of 40 default demos leaves 33 % of the marker, of habitual ones 11 %, of a
+#: single demo 8 %). Half the wipes are follow-ups: the table after an earlier, imperfect pass
+#: (``sim.wipe_demos``), so the planner learns the repetitions after the first.
+GENERATE_OPTIONS = {"gmm_small": "--reverse-probability 0 --followups 0.5", "ddmp": ""}
 #: Object images for the D-DMP's stage 1: (count, scene seed); the scenes differ from the sets'.
 OBJECTS = (16, 10_000)
 #: The fresh validation sets: (demos, seed), generated again by the test.
@@ -54,10 +61,13 @@ VALIDATION = {"gmm_small": (12, 1000), "ddmp": (8, 1000)}
 SEED = 0
 
 
-def generate(task: str, count: int, seed: int, path: Path) -> None:
-    status = tableclean(
-        ["generate", "--task", task, "--count", str(count), "--seed", str(seed), "--out", str(path)]
-    )
+def arguments(task: str, count: int, seed: int, out: str) -> list[str]:
+    """``tableclean generate`` options for a set."""
+    return ["--task", task, "--count", str(count), "--seed", str(seed), "--out", out]
+
+
+def generate(task: str, count: int, seed: int, path: Path, options: str = "") -> None:
+    status = tableclean(["generate", *arguments(task, count, seed, str(path)), *options.split()])
     if status != 0:
         raise SystemExit(status)
 
@@ -99,8 +109,11 @@ def object_patches(count: int, seed: int, path: Path) -> Path:
 
 
 def ship(name: str, planner: str, task: str, count: int, options: str, work: Path, out: Path) -> dict:
-    data, run = work / f"{task}{count}.h5", work / "runs" / name
-    generate(task, count, SEED, data)
+    extra = GENERATE_OPTIONS[name]
+    data = work / f"{task}{count}{extra.replace('--', '_').replace(' ', '')}.h5"
+    run = work / "runs" / name
+    generate(task, count, SEED, data, extra)
+    extra_args = extra.split()
     command = ["train", "--planner", planner, "--data", str(data), "--out", str(run), "--seed", str(SEED)]
     if planner == "ddmp":
         options += f" --stage1-patches {object_patches(*OBJECTS, work / 'objects.npz')}"
@@ -121,6 +134,9 @@ def ship(name: str, planner: str, task: str, count: int, options: str, work: Pat
         "planner": planner,
         "checkpoint": f"{name}.pt",
         "command": "python examples/train_shipped_models.py",
+        "generate_command": " ".join(
+            ["tableclean", "generate", *arguments(task, count, SEED, data.name), *extra_args]
+        ),
         "train_command": " ".join(
             ["tableclean", *command[:4], data.name, "--out", f"runs/{name}", *command[7:], *options.split()]
         ).replace(str(work / "objects.npz"), "objects.npz"),

@@ -19,6 +19,20 @@ One demonstration (:meth:`WipeDemoMaker.record`), for data-set seed S and index 
    motion, and the MODEL's forward kinematics of the encoders over the wipe (the
    contact part), resampled uniformly in time to 200 points (paper 1 resizes to 200).
 
+Follow-up demos (``followup_fraction`` > 0): the robot cleans its table in
+repetitions, and from the second one on it looks at a table an earlier pass has
+partly cleaned. Demonstrations on fresh dirt only never show that, and a planner
+trained on them repeats one path over the remnants. So a fraction of the demos
+starts from a table an earlier, imperfect pass has wiped: the teacher's own path
+moved by a random offset (``followup_offset``, a planner's error), applied to the
+cleaning physics at :data:`EARLIER_PASS_FORCE`. The image shows that state, and the
+teacher demonstrates on the dirt that is left: the ink the segmenter can still see
+(:data:`VISIBLE_INK`), or the lentils still on the table. The stored scene is the
+one the teacher saw (the remnant ink as one stroke of its cells, or the moved
+lentils). When too little is left the demo is a fresh one. This is noise injection
+in the demonstrator's loop (DART, Laskey et al. 2017) with the simulator as the
+table.
+
 Because G is fitted to marker positions the hand measured through the same model
 forward kinematics (``tableclean calibrate``), the stain in the virtual image lies
 under the recorded trajectory, kinematic errors and all. G is computed once per
@@ -46,7 +60,7 @@ import threading
 import time
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -66,8 +80,9 @@ from tableclean.learning.demo_dataset import (
 )
 from tableclean.robots.icub import ICUB_TABLE_HEIGHTS, ICubArmModel, check_arm
 from tableclean.sim.calibration_world import CalibrationWorld
+from tableclean.sim.cleaning_physics import SpongePath, TableWorld
 from tableclean.sim.kinematic_errors import KinematicErrors, TrueKinematics
-from tableclean.sim.scene import RobotErrors, TableScene, scene_to_json
+from tableclean.sim.scene import LentilSet, MarkerStroke, RobotErrors, TableScene, scene_to_json
 from tableclean.sim.scene_generators import random_lentil_scene, random_marker_scene
 from tableclean.sim.scene_rendering import SceneRenderer, SceneRenderSettings
 from tableclean.sim.wipe_teacher import TeacherConfig, TeacherPath, demonstrate
@@ -78,7 +93,9 @@ FloatArray = NDArray[np.float64]
 
 #: Name and version of this generator, stored in every data set's settings.
 GENERATOR = "tableclean.sim.wipe_demos"
-GENERATOR_VERSION = 1
+#: 2: follow-up demos (``followup_fraction``, ``followup_offset``); with a fraction of 0 a set
+#: holds the same demos as version 1.
+GENERATOR_VERSION = 2
 #: What ``task`` may be: one of paper 1's two tasks, or ``"wipe"`` for both (even indices
 #: marker, odd indices lentils, so any prefix of a set is balanced).
 TASK_CHOICES = (*WIPE_TASKS, "wipe")
@@ -88,6 +105,13 @@ RECORDING_HEIGHT = -0.01
 #: this, roll and yaw within +- these. A person standing the robot up never leaves it exactly
 #: upright; the camera moves with the torso, which H(q) must absorb.
 START_TORSO_DEG = (4.0, 2.0, 4.0)
+#: Normal force of the earlier pass of a follow-up demo [N]: the tracker's wiping force.
+EARLIER_PASS_FORCE = 6.0
+#: Ink a cell must keep for the teacher to see it: the colour segmenter misses ink under ~29 %.
+VISIBLE_INK = 0.3
+#: Fewest visible 2 x 2 mm ink blocks, or lentils on the table, for a follow-up demo.
+FOLLOWUP_MIN_INK_BLOCKS = 10
+FOLLOWUP_MIN_LENTILS = 10
 #: The data-set seed and the demo index are mixed by numpy's SeedSequence into a 63-bit seed.
 _SEED_BITS = 63
 
@@ -110,6 +134,9 @@ class WipeDemoSettings:
         calibration_views: simulated views of the marked table G is fitted on.
         calibration_seed: seed of the marked table's grain and of those views.
         teacher: the teacher's style and variability.
+        followup_fraction: share of the demos that are follow-ups (see the module docstring);
+            0, the default, gives fresh tables only, as paper 1 recorded.
+        followup_offset: standard deviation of the earlier pass's offset, per axis [m].
     """
 
     task: str = "wipe"
@@ -122,6 +149,8 @@ class WipeDemoSettings:
     calibration_views: int = 3
     calibration_seed: int = 0
     teacher: TeacherConfig = field(default_factory=TeacherConfig)
+    followup_fraction: float = 0.0
+    followup_offset: float = 0.03
 
     def __post_init__(self) -> None:
         if self.task not in TASK_CHOICES:
@@ -143,6 +172,10 @@ class WipeDemoSettings:
                 f"calibration_views must be in [1, 20] and calibration_seed >= 0; got "
                 f"{self.calibration_views}, {self.calibration_seed}"
             )
+        if not (math.isfinite(self.followup_fraction) and 0.0 <= self.followup_fraction <= 1.0):
+            raise GenerationError(f"followup_fraction must be in [0, 1]; got {self.followup_fraction!r}")
+        if not (math.isfinite(self.followup_offset) and 0.0 <= self.followup_offset <= 0.1):
+            raise GenerationError(f"followup_offset must be in [0, 0.1] m; got {self.followup_offset!r}")
         if not isinstance(self.teacher, TeacherConfig):
             raise GenerationError(f"teacher must be a TeacherConfig; got {type(self.teacher).__name__}")
 
@@ -167,7 +200,8 @@ class DemoRecord(NamedTuple):
 
     Attributes:
         demo: what the data set stores.
-        scene: the scene before cleaning.
+        scene: the scene the teacher demonstrated on: as generated, or for a follow-up demo
+            what the earlier pass left.
         teacher: the teacher's path, before the robot executed it.
         tracked: the executed motion on the TRUE robot: true joint values, the true sponge path
             and its contact force (feed ``SpongePath.from_tracked(tracked)`` to the physics).
@@ -291,10 +325,14 @@ class WipeDemoMaker:
         rng = np.random.default_rng(seed)
         s = self.settings
         try:
-            scene = self.scene(index, rng)
+            drawn = self.scene(index, rng)
             q_start = self.start_posture(rng)
-            renderer = SceneRenderer(scene, model=self.robot, settings=self.render_settings)
-            raw = renderer.robot_image(q_start, eye=s.eye, rng=rng)
+            renderer = SceneRenderer(drawn, model=self.robot, settings=self.render_settings)
+            followup = None
+            if s.followup_fraction > 0.0 and rng.uniform() < s.followup_fraction:
+                followup = self.earlier_pass(drawn, rng)
+            world, scene = followup if followup is not None else (None, drawn)
+            raw = renderer.robot_image(q_start, world, eye=s.eye, rng=rng)
             virtual = self.virtual.warp(raw, q_start)
             teacher = demonstrate(scene, rng, s.teacher)
             n = max(2, round(teacher.duration * s.recording_rate) + 1)
@@ -323,9 +361,58 @@ class WipeDemoMaker:
         )
         return DemoRecord(demo, scene, teacher, tracked, q_start)
 
+    def earlier_pass(
+        self, scene: TableScene, rng: np.random.Generator
+    ) -> tuple[TableWorld, TableScene] | None:
+        """The table after an imperfect earlier pass, and the scene of what it left.
+
+        The pass is the teacher's path for ``scene`` moved by a normal offset of
+        ``followup_offset`` per axis, wiped at :data:`EARLIER_PASS_FORCE`.
+
+        Returns:
+            (the cleaning world after the pass, the scene of the dirt left), or None when
+            fewer than :data:`FOLLOWUP_MIN_INK_BLOCKS` blocks of visible ink or
+            :data:`FOLLOWUP_MIN_LENTILS` lentils are left.
+        """
+        path = demonstrate(scene, rng, self.settings.teacher).points
+        path = path + rng.normal(0.0, self.settings.followup_offset, 2)
+        world = TableWorld.from_scene(scene)
+        world.wipe(SpongePath(path, np.full(len(path), EARLIER_PASS_FORCE)))
+        left = remaining_dirt(world)
+        return None if left is None else (world, left)
+
     def make(self, index: int, dataset_seed: int) -> WipeDemo:
         """The stored demo of :meth:`record`."""
         return self.record(index, dataset_seed).demo
+
+
+def remaining_dirt(world: TableWorld) -> TableScene | None:
+    """The scene of the dirt a cleaning world has left, as a teacher sees it.
+
+    Marker: one stroke through the centres of the 2 x 2 mm blocks whose ink is at least
+    :data:`VISIBLE_INK` (the teacher covers the stroke's points; it does not follow its
+    line), one block wide, in the colour of the first stroke. Lentils: the sets still on
+    the table.
+
+    Returns:
+        The scene, or None with fewer than :data:`FOLLOWUP_MIN_INK_BLOCKS` visible blocks or
+        :data:`FOLLOWUP_MIN_LENTILS` lentils left.
+    """
+    scene = world.scene()
+    if scene.lentil_sets:
+        sets = scene.lentil_sets
+        return scene if sum(len(s.centers) for s in sets) >= FOLLOWUP_MIN_LENTILS else None
+    grid = world.ink
+    h, w = (n - n % 2 for n in grid.ink.shape)
+    blocks = grid.ink[:h, :w].reshape(h // 2, 2, w // 2, 2).max(axis=(1, 3))
+    rows, cols = np.nonzero(blocks >= VISIBLE_INK)
+    if len(rows) < FOLLOWUP_MIN_INK_BLOCKS:
+        return None
+    size = 2 * grid.resolution
+    points = np.column_stack([grid.origin[0] + (rows + 0.5) * size, grid.origin[1] + (cols + 0.5) * size])
+    stroke = MarkerStroke(tuple(map(tuple, points.tolist())), size, scene.strokes[0].color)
+    dirt: tuple[MarkerStroke | LentilSet, ...] = (stroke,)
+    return replace(scene, dirt=dirt)
 
 
 class GenerationReport(NamedTuple):

@@ -53,6 +53,7 @@ from tableclean.errors import (
 )
 from tableclean.learning.train import add_train_arguments, run_from_args
 from tableclean.robots import ARMS, ICubArmModel, RobotModel, load_robot
+from tableclean.sim.wipe_teacher import TeacherConfig
 from tableclean.sweep_experiment import add_experiment_paper2_arguments, run_experiment_paper2
 from tableclean.sweep_pipeline import add_sweep_arguments, run_sweep
 from tableclean.viewer import add_view_arguments, run_view
@@ -122,6 +123,16 @@ def _at_least(minimum: int) -> Callable[[str], int]:
         return value
 
     return parse
+
+
+def _fraction(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number in [0, 1]; got {text!r}") from None
+    if not 0.0 <= value <= 1.0:
+        raise argparse.ArgumentTypeError(f"expected a number in [0, 1]; got {value}")
+    return value
 
 
 def _parse_q_deg(text: str, robot: RobotModel) -> np.ndarray:
@@ -277,7 +288,13 @@ def _generate(args: argparse.Namespace) -> int:
         if args.task == "sweep":
             report = generate_sweep_dataset(out, count, args.seed, progress=not args.no_progress)
         else:
-            settings = WipeDemoSettings(task=args.task, arm=args.arm, table_height=args.table_height)
+            settings = WipeDemoSettings(
+                task=args.task,
+                arm=args.arm,
+                table_height=args.table_height,
+                teacher=TeacherConfig(reverse_probability=args.reverse_probability),
+                followup_fraction=args.followups,
+            )
             report = generate_wipe_dataset(
                 out, count, args.seed, settings, workers=args.workers, progress=not args.no_progress
             )
@@ -557,6 +574,21 @@ def build_parser() -> argparse.ArgumentParser:
         type=float,
         default=-0.01,
         help="recording table height h_t of wipe demos [m] (default -0.01, as paper 1)",
+    )
+    gen.add_argument(
+        "--followups",
+        type=_fraction,
+        default=0.0,
+        help="share of wipe demos that start from a table an earlier, imperfect pass has partly "
+        "cleaned, so the planner learns the repetitions after the first (default 0: fresh tables)",
+    )
+    gen.add_argument(
+        "--reverse-probability",
+        type=_fraction,
+        default=TeacherConfig().reverse_probability,
+        help="the wipe teacher's chance of starting a wipe from the other end, and of stepping toward "
+        "the other side (default 0.5: no habit; 0: a teacher with a habit, whose demos a planner "
+        "that regresses to their mean can follow)",
     )
     gen.add_argument("--no-progress", action="store_true", help="no progress bar")
     gen.add_argument("--json", action="store_true", help="print machine-readable JSON")

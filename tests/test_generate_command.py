@@ -50,6 +50,21 @@ def test_generate_lentils_at_another_height_with_the_left_arm(tmp_path: Path) ->
         assert all((d.trajectory[:, 1] < 0.01).all() for d in dataset)  # the left arm's half
 
 
+def test_generate_with_followups_and_a_habitual_teacher_records_both_in_the_settings(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "f.h5"
+    args = ["generate", "--task", "wipe-marker", "--count", "2", "--out", str(out), "--workers", "1"]
+    assert main([*args, "--followups", "1", "--reverse-probability", "0", "--no-progress"]) == 0
+    with DemoDataset(out, WipeDemo) as dataset:
+        assert dataset.settings["followup_fraction"] == 1.0 and dataset.settings["generator_version"] == 2
+        assert dataset.settings["teacher"]["reverse_probability"] == 0.0
+    capsys.readouterr()
+    # resuming with other settings is refused: the set would mix two kinds of demos
+    assert main([*args[:4], "3", *args[5:], "--no-progress"]) == 2
+    assert "settings" in capsys.readouterr().err
+
+
 def test_generate_sweep_writes_a_sweep_set(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "s.h5"
     assert main(["generate", "--task", "sweep", "--count", "2", "--out", str(out), "--no-progress"]) == 0
@@ -60,7 +75,16 @@ def test_generate_sweep_writes_a_sweep_set(tmp_path: Path, capsys: pytest.Captur
 
 @pytest.mark.parametrize(
     "args",
-    [["--task", "mop"], ["--count", "0"], ["--workers", "0"], ["--arm", "middle"], ["--seed", "-1"]],
+    [
+        ["--task", "mop"],
+        ["--count", "0"],
+        ["--workers", "0"],
+        ["--arm", "middle"],
+        ["--seed", "-1"],
+        ["--followups", "1.5"],
+        ["--followups", "half"],
+        ["--reverse-probability", "-0.1"],
+    ],
 )
 def test_bad_generate_options_are_rejected_by_the_parser(args: list[str], tmp_path: Path) -> None:
     with pytest.raises(SystemExit) as exc:

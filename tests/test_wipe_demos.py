@@ -22,6 +22,7 @@ from tableclean.sim.wipe_demos import (
     demo_seed,
     demo_task,
     generate_wipe_dataset,
+    remaining_dirt,
     resample_in_time,
 )
 from tableclean.vision.virtual_camera import VIRTUAL_FRAME
@@ -154,7 +155,55 @@ def test_an_interrupted_run_resumes_to_the_file_of_an_uninterrupted_one(
         generate_wipe_dataset(resumed, 3, SEED, settings, workers=1, progress=False)
 
 
+def test_follow_up_demos_show_the_remnants_of_an_earlier_pass_and_wipe_them(
+    records: list[DemoRecord], maker: WipeDemoMaker
+) -> None:
+    settings = WipeDemoSettings(followup_fraction=1.0)
+    follow_maker = WipeDemoMaker(settings, dataset_calibration(settings).G)
+    seen = 0
+    for i, fresh in enumerate(records):
+        record = follow_maker.record(i, SEED)
+        # the same table as the fresh demo (drawn before the follow-up), with less dirt in view
+        assert record.demo.seed == fresh.demo.seed and record.scene.table == fresh.scene.table
+        before, after = _dirt_pixels(fresh, maker), _dirt_pixels(record, follow_maker)
+        if record.scene == fresh.scene:  # the earlier pass left too little: a fresh demo (other noise)
+            difference = np.abs(record.demo.virtual_image.astype(float) - fresh.demo.virtual_image)
+            assert difference.mean() < 3.0
+            continue
+        seen += 1
+        assert 5 < len(after) < len(before), f"demo {i}: {len(before)} -> {len(after)} dirt pixels"
+        floor = 0.9 if record.demo.task == "wipe-marker" else 0.7  # scattered lentils: the stragglers
+        under = _share_under(after, record.demo.trajectory)
+        assert under > floor, f"{record.demo.task} {i}: {100 * under:.0f} % of the remnant under the path"
+        if record.demo.task == "wipe-marker":  # the remnant stroke is the ink the teacher can see
+            points = record.scene.strokes[0].points_array()
+            assert len(points) >= 10 and record.scene.strokes[0].width == pytest.approx(0.002)
+    assert seen >= 3, "the earlier pass cleaned nearly every table: no follow-up demo to check"
+
+
+def test_remaining_dirt_keeps_visible_ink_and_lentils_on_the_table(records: list[DemoRecord]) -> None:
+    marker = next(r for r in records if r.demo.task == "wipe-marker")
+    world = TableWorld.from_scene(marker.scene)
+    left = remaining_dirt(world)
+    assert left is not None and not left.lentil_sets
+    ink = world.ink.ink
+    xs, ys = world.ink.cell_centers()
+    points = left.strokes[0].points_array()
+    inked = np.column_stack([xs[np.nonzero(ink >= 0.3)[0]], ys[np.nonzero(ink >= 0.3)[1]]])
+    # every visible ink cell lies in a 2 mm block of the stroke, and every block holds one
+    assert np.abs(inked[:, None, :] - points[None, :, :]).max(axis=2).min(axis=1).max() <= 1e-3 + 1e-9
+    world.wipe(SpongePath(points, np.full(len(points), 200.0)))  # pressed hard over all of it
+    assert remaining_dirt(world) is None
+    lentils = next(r for r in records if r.demo.task == "wipe-lentils")
+    kept = remaining_dirt(TableWorld.from_scene(lentils.scene))
+    assert kept is not None and kept.lentil_sets == lentils.scene.lentil_sets
+
+
 def test_settings_and_arguments_are_checked_where_they_enter(tmp_path: Path) -> None:
+    with pytest.raises(GenerationError, match="followup_fraction"):
+        WipeDemoSettings(followup_fraction=1.5)
+    with pytest.raises(GenerationError, match="followup_offset"):
+        WipeDemoSettings(followup_offset=-0.01)
     with pytest.raises(GenerationError, match="task"):
         WipeDemoSettings(task="mop")
     with pytest.raises(GenerationError, match="table_height"):

@@ -47,6 +47,32 @@ def test_a_second_teacher_sample_on_the_same_scene_differs_by_a_few_centimetres(
     assert 0.02 < mean < 0.07, f"mean point distance {100 * mean:.1f} cm"
 
 
+def test_the_mean_of_a_habitual_teachers_wipes_still_cleans_and_the_mean_of_random_orders_does_not() -> None:
+    """Why the shipped GMM's teacher has a habit (``reverse_probability`` 0).
+
+    GMR's path is a conditional mean. A teacher that starts at either end and steps to
+    either side at random averages into a short stroke at the stain's centre, so even a
+    perfect regressor of those demos would clean poorly; the mean of a habitual teacher's
+    demos cleans almost like one demo.
+    """
+
+    def one_pass_m1(config: TeacherConfig) -> float:
+        left = []
+        for seed in range(8):
+            scene = random_marker_scene(seed)
+            paths = [marker_wipe(scene, np.random.default_rng([seed, k]), config).points for k in range(24)]
+            world = TableWorld.from_scene(scene)
+            mean = np.mean(paths, axis=0)
+            world.wipe(SpongePath(mean, np.full(len(mean), 6.0)))
+            metrics = world_metrics(world).marker
+            assert metrics is not None
+            left.append(metrics.m1)
+        return float(np.mean(left))
+
+    varied, habitual = one_pass_m1(TeacherConfig()), one_pass_m1(TeacherConfig(reverse_probability=0.0))
+    assert habitual < 15.0 and varied > habitual + 10.0, f"m1 {varied:.1f} % vs {habitual:.1f} %"
+
+
 def test_zero_variability_gives_the_same_demonstration_every_time() -> None:
     nominal = TeacherConfig(variability=0.0)
     for make, scene in ((marker_wipe, random_marker_scene(3)), (lentil_drag, random_lentil_scene(3))):
