@@ -40,7 +40,12 @@ DDMP_OPTIONS = (
     " --learned-temperature"
 )
 FULL = {
-    "gmm_small": ("gmm", "wipe", 659, "--epochs 36 --batch-size 50 --augment 21 --workers 2 --threads 1"),
+    "gmm_small": (
+        "gmm",
+        "wipe",
+        659,
+        "--epochs 36 --lr-drop-epochs 8 --batch-size 50 --augment 21 --workers 2 --threads 1",
+    ),
     "ddmp": ("ddmp", "sweep", 50, f"{DDMP_OPTIONS} --threads 1"),
 }
 QUICK = {
@@ -56,7 +61,7 @@ QUICK = {
 GENERATE_OPTIONS = {"gmm_small": "--reverse-probability 0 --followups 0.5", "ddmp": ""}
 #: Object images for the D-DMP's stage 1: (count, scene seed); the scenes differ from the sets'.
 OBJECTS = (16, 10_000)
-#: The fresh validation sets: (demos, seed), generated again by the test.
+#: The fresh validation sets: (demos, seed), generated with the model's options again by the test.
 VALIDATION = {"gmm_small": (12, 1000), "ddmp": (8, 1000)}
 SEED = 0
 
@@ -127,8 +132,8 @@ def ship(name: str, planner: str, task: str, count: int, options: str, work: Pat
     demo_type: type[WipeDemo] | type[SweepDemo] = WipeDemo if task == "wipe" else SweepDemo
     dataset: DemoDataset[Any] = DemoDataset(data, demo_type)
     val_count, val_seed = VALIDATION[name]
-    val_data = work / f"{task}{val_count}_seed{val_seed}.h5"
-    generate(task, val_count, val_seed, val_data)
+    val_data = work / f"{task}{val_count}_seed{val_seed}{extra.replace('--', '_').replace(' ', '')}.h5"
+    generate(task, val_count, val_seed, val_data, extra)
     history = payload["history"]
     record = {
         "planner": planner,
@@ -161,6 +166,7 @@ def ship(name: str, planner: str, task: str, count: int, options: str, work: Pat
             "task": task,
             "count": val_count,
             "seed": val_seed,
+            "generate_options": extra,
             "metrics": summary_metrics(model, DemoDataset(val_data, demo_type), ("all",)),
         },
     }

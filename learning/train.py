@@ -1,13 +1,14 @@
 r"""Training of both planners: ``tableclean train``, ``python -m tableclean.learning.train``, torchrun.
 
 **GMM planner** (paper 1, III-C): Adam (learning rate a setting, 1e-3 by default; paper 1 gives
-none), batch 200, the paper-1 loss (eq. 7) with gamma = 100, the data set's 70/30 split, the
-epoch count a setting; optional factor-21 augmentation (:class:`WipeAugmenter`) and bf16
-autocast on the CPU. The output bias starts from an EM fit of the training trajectories.
-MAE is the mean over the 200 points and both coordinates of |mu(n) - T(n)| [m]; paper 1
-reports it in cm. Train metrics come from the training passes (augmented, dropout on); test
-metrics from an eval pass over the test split. ``test_mae_mean_m`` is the MAE of the mean
-training trajectory on the test split, the baseline a planner must beat.
+none; ``lr_drop_epochs`` runs the last epochs at a tenth of it), batch 200, the paper-1 loss
+(eq. 7) with gamma = 100, the data set's 70/30 split, the epoch count a setting; optional
+factor-21 augmentation (:class:`WipeAugmenter`) and bf16 autocast on the CPU. The output bias
+starts from an EM fit of the training trajectories. MAE is the mean over the 200 points and both
+coordinates of |mu(n) - T(n)| [m]; paper 1 reports it in cm. Train metrics come from the
+training passes (augmented, dropout on); test metrics from an eval pass over the test split.
+``test_mae_mean_m`` is the MAE of the mean training trajectory on the test split, the baseline a
+planner must beat.
 
 **Deep-DMP planner** (paper 2, III-A.3), three stages, each ``epochs`` long unless
 ``stage_epochs`` says otherwise, with Adam (beta 0.9, 0.999, eps 1e-8), MSE and batches of 100
@@ -187,6 +188,9 @@ class TrainConfig:
             epochs down to 1e-4.
         learned_temperature: D-DMP: a learned soft-argmax gain (``DdmpPlannerConfig``).
         learning_rate: Adam's learning rate of the GMM planner (the D-DMP uses paper 2's schedules).
+        lr_drop_epochs: GMM: run the last this many epochs at a tenth of ``learning_rate``;
+            0 (default): constant. At a constant rate the weights keep moving by a step's noise,
+            and the closed-loop result swings from one epoch to the next; the drop settles them.
         gamma: gain of the covariance term of paper 1 eq. 7.
         dropout: GMM dropout on the fully connected layers; None: the architecture's default.
         augment_factor: GMM augmentation factor (21 in paper 1); 1 trains on the demos as stored.
@@ -210,6 +214,7 @@ class TrainConfig:
     stage3_lr: float = 1e-3
     learned_temperature: bool = False
     learning_rate: float = 1e-3
+    lr_drop_epochs: int = 0
     gamma: float = GAMMA_PAPER
     dropout: float | None = None
     augment_factor: int = 1
@@ -240,6 +245,7 @@ class TrainConfig:
             ("augment_factor", self.augment_factor, 1),
             ("stage1_augment", self.stage1_augment, 1),
             ("stage1_decay_every", self.stage1_decay_every, 0),
+            ("lr_drop_epochs", self.lr_drop_epochs, 0),
             ("seed", self.seed, 0),
             ("num_workers", self.num_workers, 0),
             ("plot_every", self.plot_every, 1),
@@ -613,7 +619,8 @@ class _GmmTask(_Task):
         self.baseline_mae = float(np.abs(test_paths - train_paths.mean(axis=0)).mean())
 
     def learning_rate(self, stage: int, epoch_in_stage: int) -> float:
-        return self.config.learning_rate
+        dropped = epoch_in_stage >= self.config.epochs - self.config.lr_drop_epochs
+        return self.config.learning_rate * (0.1 if dropped else 1.0)
 
     def set_epoch(self, epoch: int) -> None:
         self.train_view.set_epoch(epoch)
@@ -1033,6 +1040,9 @@ def add_train_arguments(parser: argparse.ArgumentParser) -> None:
         "--learned-temperature", action="store_true", help="D-DMP: learn a soft-argmax gain (Levine et al.)"
     )
     parser.add_argument("--lr", type=float, default=1e-3, help="GMM Adam learning rate (default 1e-3)")
+    parser.add_argument(
+        "--lr-drop-epochs", type=int, default=0, help="GMM: the last N epochs at a tenth of --lr (default 0)"
+    )
     parser.add_argument("--gamma", type=float, default=GAMMA_PAPER, help="paper-1 loss gamma (default 100)")
     parser.add_argument("--dropout", type=float, help="GMM dropout (default 0.5 alexnet, 0 small)")
     parser.add_argument("--augment", type=int, default=1, help="GMM augmentation factor (paper 1: 21)")
@@ -1061,6 +1071,7 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         stage3_lr=args.stage3_lr,
         learned_temperature=args.learned_temperature,
         learning_rate=args.lr,
+        lr_drop_epochs=args.lr_drop_epochs,
         gamma=args.gamma,
         dropout=args.dropout,
         augment_factor=args.augment,

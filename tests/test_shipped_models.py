@@ -14,11 +14,11 @@ from typing import Any
 import numpy as np
 import pytest
 
+from tableclean.cli import main as tableclean
 from tableclean.learning.demo_dataset import DatasetWriter, DemoDataset, SplitConfig, SweepDemo, WipeDemo
 from tableclean.learning.planner import load
 from tableclean.learning.planner_evaluation import summary_metrics
 from tableclean.sim.sweep_demos import SWEEP_SETTINGS, make_sweep_demos
-from tableclean.sim.wipe_demos import generate_wipe_dataset
 
 MODELS = Path(__file__).parents[1] / "models"
 SHIPPED = ("gmm_small", "ddmp")
@@ -31,8 +31,11 @@ def _record(name: str) -> dict[str, Any]:
 def _validation_set(record: dict[str, Any], folder: Path) -> DemoDataset[Any]:
     spec = record["validation"]
     path = folder / f"{spec['task']}_{spec['count']}_{spec['seed']}.h5"
-    if spec["task"] == "wipe":
-        generate_wipe_dataset(path, spec["count"], spec["seed"], workers=1, progress=False)
+    if spec["task"] == "wipe":  # with the options the model's own set was made with
+        count, seed = str(spec["count"]), str(spec["seed"])
+        options = ["--task", "wipe", "--count", count, "--seed", seed, "--out", str(path)]
+        options += spec.get("generate_options", "").split()
+        assert tableclean(["generate", *options, "--workers", "1", "--no-progress"]) == 0
         return DemoDataset(path, WipeDemo)
     with DatasetWriter(path, SweepDemo, settings=SWEEP_SETTINGS, seed=spec["seed"]) as writer:
         writer.append_batch(make_sweep_demos(spec["count"], spec["seed"]))

@@ -148,6 +148,14 @@ def test_untrained_gmm_planner_starts_from_the_mean_motion(wipe_set: Path, tmp_p
     assert first["test_mae_m"] == pytest.approx(first["test_mae_mean_m"], abs=0.01)
 
 
+def test_lr_drop_runs_the_last_epochs_at_a_tenth_of_the_rate(wipe_set: Path, tmp_path: Path) -> None:
+    config = TrainConfig(epochs=3, batch_size=14, learning_rate=2e-3, lr_drop_epochs=1, threads=1)
+    result = train(config, wipe_set, tmp_path, progress=False)
+    assert [row["lr"] for row in result.history] == pytest.approx([2e-3, 2e-3, 2e-4])
+    with pytest.raises(LearningInputError, match="lr_drop_epochs"):
+        TrainConfig(lr_drop_epochs=-1)
+
+
 def test_seeded_runs_are_reproducible_and_bf16_trains(wipe_set: Path, tmp_path: Path) -> None:
     config = TrainConfig(epochs=3, batch_size=14, seed=5, threads=1)
     train(config, wipe_set, tmp_path / "a", progress=False)
