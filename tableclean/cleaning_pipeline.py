@@ -9,7 +9,8 @@ left by repetition r - 1:
    without a calibration file, G is computed first from the simulated marked table, as
    ``tableclean calibrate`` does (:func:`calibrate_scene`);
 3. plan: the GMM planner's 5-component GMM over (t, x, y), then GMR, gives the 200-point
-   path (x, y) [m] in frame O (paper 1, II-B);
+   path (x, y) [m] in frame O (paper 1, II-B). By default the planner sees the table only
+   (``CleanConfig.table_only``): the virtual pixels off the table are set to black first;
 4. track it with the force-bounded placo tracker at the table height
    (:class:`~tableclean.control.TrajectoryTracker`): the joint trajectory is what the
    encoders are commanded to. The height is the table as the MODEL sees it: the plane
@@ -70,7 +71,12 @@ from tableclean.sim.ground_truth_metrics import world_metrics
 from tableclean.sim.kinematic_errors import KinematicErrors
 from tableclean.sim.scene import TableScene, load_scene
 from tableclean.sim.scene_generators import random_lentil_scene, random_marker_scene
-from tableclean.sim.scene_rendering import SceneRenderer, SceneRenderSettings, scene_kinematic_errors
+from tableclean.sim.scene_rendering import (
+    SceneRenderer,
+    SceneRenderSettings,
+    scene_kinematic_errors,
+    table_mask_virtual,
+)
 from tableclean.sim.segmentation_metrics import SegmentationMetrics, compare_with_ground_truth
 from tableclean.sim.wipe_demos import robot_errors_of
 from tableclean.vision.atomic_files import write_text_atomic
@@ -165,6 +171,15 @@ class CleanConfig:
             mirror images (to 4e-16 m), so the virtual image is mirrored (y -> -y,
             :meth:`~tableclean.vision.VirtualImageFrame.mirror_image`), planned, and the path
             mirrored back. Each arm keeps its own kinematic errors, which its own G corrects.
+        table_only: show a learned planner the table only: virtual pixels whose centre is off
+            the table (the scene's rectangle, where G puts it) are set to black before planning.
+            The lower the table, the more floor the camera sees around it in the virtual image
+            (at -0.15 m several times the floor area of the recording height, -0.01 m), and a
+            planner trained at the recording height plans off that floor: with the shipped
+            GMM on 8 scenes at -0.10 m the marker area left after 5 repetitions was 43 % with
+            the floor in view and 8.5 % without it. It also hides whatever lies off the table
+            (paper 1 Fig. 11's red patch) from the planner. The scripted baseline segments
+            the table itself and is not affected.
     """
 
     repetitions: int = 5
@@ -175,6 +190,7 @@ class CleanConfig:
     calibration_views: int = 3
     calibration_seed: int = 0
     planner_arm: str = "right"
+    table_only: bool = True
 
     def eye_for(self, arm: str) -> str:
         """The camera used with ``arm``: :attr:`eye`, or if None the planner's right eye mirrored
@@ -491,6 +507,7 @@ class CleaningPipeline:
         self.contact = SpongeContact()
         self.tracker = TrajectoryTracker(self.robot, self.contact)
         self.renderer = SceneRenderer(scene, model=self.robot)
+        self._on_table = table_mask_virtual(scene.table, inset_px=0.0)
         if calibration is None:
             cfg = self.config
             calibration = calibrate_scene(
@@ -535,6 +552,8 @@ class CleaningPipeline:
         """The planner's (200, 2) path (x, y) [m] for a virtual image, mirrored for the other arm."""
         if isinstance(self.planner, PathPlanner):
             return np.asarray(self.planner.plan_path(image), dtype=float)
+        if self.config.table_only:
+            image = np.where(self._on_table[:, :, None], image, np.uint8(0))
         mirrored = self.scene.arm != self.config.planner_arm
         seen = VIRTUAL_FRAME.mirror_image(image) if mirrored else image
         planned = np.asarray(self.planner.plan(seen).trajectory, dtype=float)

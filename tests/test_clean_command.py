@@ -34,14 +34,14 @@ REPETITION_FIELDS = {
 }
 
 
-def test_clean_json_on_a_scene_file_parses_and_m1_strictly_decreases(
+def test_clean_json_with_the_shipped_model_parses_and_m1_strictly_decreases(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     scene = tmp_path / "scene.json"
     save_scene(random_table_scene(1, "marker", "right", -0.10), scene)
     out = tmp_path / "out"
     argv = ["clean", "--scene", str(scene), "--reps", "2", "--json", "--out", str(out)]
-    assert main([*argv, "--checkpoint", str(tiny_gmm_checkpoint())]) == 0
+    assert main(argv) == 0  # models/gmm_small.pt
     report = json.loads(capsys.readouterr().out)
     assert report["task"] == "marker" and report["arm"] == "right" and report["table_height_m"] == -0.10
     reps = report["repetitions"]
@@ -64,7 +64,7 @@ def test_clean_json_on_a_scene_file_parses_and_m1_strictly_decreases(
         "--calibration",
         str(out / "calibration_right.json"),
     ]
-    assert main([*argv, "--checkpoint", str(tiny_gmm_checkpoint())]) == 0
+    assert main(argv) == 0
     again = json.loads(capsys.readouterr().out)
     assert again["calibration"] == str(out / "calibration_right.json")
     assert again["repetitions"][0]["m1_true_pct"] == reps[0]["m1_true_pct"]

@@ -46,8 +46,10 @@ def planner() -> Planner[Any]:
 
 @pytest.fixture(scope="module")
 def marker_run(planner: Planner[Any]) -> tuple[CleaningPipeline, list[Repetition]]:
+    # The tiny planner learned from 14 demos with the floor in view, and on the table-only image
+    # (the default, made for the shipped planner) it sees none of what it learned: show it all.
     pipeline = CleaningPipeline(
-        random_table_scene(1, "marker", "right", -0.10), planner, config=CleanConfig(3)
+        random_table_scene(1, "marker", "right", -0.10), planner, config=CleanConfig(3, table_only=False)
     )
     return pipeline, list(pipeline.run().repetitions)
 
@@ -99,7 +101,7 @@ def test_same_scene_and_calibration_repeat_exactly(
     planner: Planner[Any], marker_run: tuple[CleaningPipeline, list[Repetition]]
 ) -> None:
     pipeline, reps = marker_run
-    again = CleaningPipeline(pipeline.scene, planner, pipeline.calibration, CleanConfig(1)).repetition()
+    again = CleaningPipeline(pipeline.scene, planner, pipeline.calibration, pipeline.config).repetition()
     assert again.m1_true == reps[0].m1_true
     assert again.m1_segmented == reps[0].m1_segmented
     np.testing.assert_array_equal(again.executed, reps[0].executed)
@@ -171,15 +173,31 @@ def test_calibration_of_another_height_is_refused(
 def test_the_other_arm_plans_through_the_sagittal_mirror(planner: Planner[Any]) -> None:
     from tableclean.vision.virtual_camera import VIRTUAL_FRAME
 
-    pipeline = CleaningPipeline(random_table_scene(3, "marker", "left", -0.10), planner)
+    scene = random_table_scene(3, "marker", "left", -0.10)
+    pipeline = CleaningPipeline(scene, planner, config=CleanConfig(table_only=False))
     assert pipeline.eye == "left"  # the planner's right eye, mirrored with the arm
     image = pipeline.image
     expected = np.asarray(planner.plan(VIRTUAL_FRAME.mirror_image(image)).trajectory) * [1.0, -1.0]
     np.testing.assert_allclose(pipeline.plan(image), expected, atol=1e-9)
-    same_arm = CleaningPipeline(
-        random_table_scene(3, "marker", "left", -0.10), planner, config=CleanConfig(planner_arm="left")
-    )
+    same_arm = CleaningPipeline(scene, planner, config=CleanConfig(planner_arm="left", table_only=False))
     np.testing.assert_allclose(same_arm.plan(image), np.asarray(planner.plan(image).trajectory), atol=1e-9)
+
+
+def test_the_planner_sees_the_table_only_unless_told_otherwise(planner: Planner[Any]) -> None:
+    from tableclean.sim.scene_rendering import table_mask_virtual
+
+    scene = random_table_scene(4, "marker", "right", -0.15)
+    pipeline = CleaningPipeline(scene, planner)
+    image = pipeline.image
+    on_table = table_mask_virtual(scene.table, inset_px=0.0)
+    assert image[~on_table].max() > 50  # the floor around a low table is in view
+    masked = np.where(on_table[:, :, None], image, np.uint8(0))
+    expected = np.asarray(planner.plan(masked).trajectory)
+    np.testing.assert_allclose(pipeline.plan(image), expected, atol=1e-9)
+    whole = CleaningPipeline(
+        scene, planner, calibration=pipeline.calibration, config=CleanConfig(table_only=False)
+    )
+    np.testing.assert_allclose(whole.plan(image), np.asarray(planner.plan(image).trajectory), atol=1e-9)
 
 
 def test_eye_for_mirrors_the_planner_eye_unless_one_is_given() -> None:

@@ -56,6 +56,11 @@ def test_shipped_models_are_small_and_carry_their_settings() -> None:
         assert any(key.startswith("train_") for key in record["metrics"])
         assert any(key.startswith("test_") for key in record["metrics"])
     assert total < 8 * 2**20, f"the shipped models take {total / 2**20:.1f} MiB"
+    gmm = _record("gmm_small")
+    settings = gmm["dataset"]["settings"]  # a teacher with a habit, half the wipes follow-ups
+    assert settings["teacher"]["reverse_probability"] == 0.0 and settings["followup_fraction"] == 0.5
+    assert gmm["validation"]["generate_options"] == "--reverse-probability 0 --followups 0.5"
+    assert gmm["train_config"]["lr_drop_epochs"] > 0
     ddmp = _record("ddmp")["train_config"]
     assert ddmp["stage1_patches"] is not None  # stage 1 on inserted objects (paper 2 Fig. 5b)
     assert ddmp["stage_batches"][1:] == [100, 100]  # paper 2's batch of 100 data points
