@@ -176,7 +176,7 @@ class CleanConfig:
             The lower the table, the more floor the camera sees around it in the virtual image
             (at -0.15 m several times the floor area of the recording height, -0.01 m), and a
             planner trained at the recording height plans off that floor: with the shipped
-            GMM on 8 scenes at -0.10 m the marker area left after 5 repetitions was 43 % with
+            GMM on 8 scenes at -0.10 m the marker area left after 5 repetitions was 44 % with
             the floor in view and 8.5 % without it. It also hides whatever lies off the table
             (paper 1 Fig. 11's red patch) from the planner. The scripted baseline segments
             the table itself and is not affected.
