@@ -84,7 +84,7 @@ from tableclean.sim.cleaning_physics import SpongePath, TableWorld
 from tableclean.sim.kinematic_errors import KinematicErrors, TrueKinematics
 from tableclean.sim.scene import LentilSet, MarkerStroke, RobotErrors, TableScene, scene_to_json
 from tableclean.sim.scene_generators import random_lentil_scene, random_marker_scene
-from tableclean.sim.scene_rendering import SceneRenderer, SceneRenderSettings
+from tableclean.sim.scene_rendering import SceneRenderer, SceneRenderSettings, table_mask_virtual
 from tableclean.sim.wipe_teacher import TeacherConfig, TeacherPath, demonstrate
 from tableclean.vision.table_calibration import TableCalibration
 from tableclean.vision.virtual_camera import VirtualCamera
@@ -93,8 +93,8 @@ FloatArray = NDArray[np.float64]
 
 #: Name and version of this generator, stored in every data set's settings.
 GENERATOR = "tableclean.sim.wipe_demos"
-#: 2: follow-up demos (``followup_fraction``, ``followup_offset``); with a fraction of 0 a set
-#: holds the same demos as version 1.
+#: 2: follow-up demos (``followup_fraction``, ``followup_offset``) and table-only images
+#: (``table_only``); with neither a set holds the same demos as version 1.
 GENERATOR_VERSION = 2
 #: What ``task`` may be: one of paper 1's two tasks, or ``"wipe"`` for both (even indices
 #: marker, odd indices lentils, so any prefix of a set is balanced).
@@ -137,6 +137,9 @@ class WipeDemoSettings:
         followup_fraction: share of the demos that are follow-ups (see the module docstring);
             0, the default, gives fresh tables only, as paper 1 recorded.
         followup_offset: standard deviation of the earlier pass's offset, per axis [m].
+        table_only: store the virtual images as a table-only planner sees them
+            (``CleanConfig.table_only``): the pixels whose centre is off the table black. The
+            raw camera images are stored whole.
     """
 
     task: str = "wipe"
@@ -151,6 +154,7 @@ class WipeDemoSettings:
     teacher: TeacherConfig = field(default_factory=TeacherConfig)
     followup_fraction: float = 0.0
     followup_offset: float = 0.03
+    table_only: bool = False
 
     def __post_init__(self) -> None:
         if self.task not in TASK_CHOICES:
@@ -334,6 +338,9 @@ class WipeDemoMaker:
             world, scene = followup if followup is not None else (None, drawn)
             raw = renderer.robot_image(q_start, world, eye=s.eye, rng=rng)
             virtual = self.virtual.warp(raw, q_start)
+            if s.table_only:
+                on_table = table_mask_virtual(scene.table, inset_px=0.0)
+                virtual = np.where(on_table[:, :, None], virtual, np.uint8(0))
             teacher = demonstrate(scene, rng, s.teacher)
             n = max(2, round(teacher.duration * s.recording_rate) + 1)
             path = resample_in_time(teacher.points, n)

@@ -294,6 +294,7 @@ def _generate(args: argparse.Namespace) -> int:
                 table_height=args.table_height,
                 teacher=TeacherConfig(reverse_probability=args.reverse_probability),
                 followup_fraction=args.followups,
+                table_only=args.table_only,
             )
             report = generate_wipe_dataset(
                 out, count, args.seed, settings, workers=args.workers, progress=not args.no_progress
@@ -589,6 +590,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="the wipe teacher's chance of starting a wipe from the other end, and of stepping toward "
         "the other side (default 0.5: no habit; 0: a teacher with a habit, whose demos a planner "
         "that regresses to their mean can follow)",
+    )
+    gen.add_argument(
+        "--table-only",
+        action="store_true",
+        help="store the wipes' virtual images with the pixels off the table black, as `clean` shows "
+        "them to the planner",
     )
     gen.add_argument("--no-progress", action="store_true", help="no progress bar")
     gen.add_argument("--json", action="store_true", help="print machine-readable JSON")

@@ -50,15 +50,16 @@ def test_generate_lentils_at_another_height_with_the_left_arm(tmp_path: Path) ->
         assert all((d.trajectory[:, 1] < 0.01).all() for d in dataset)  # the left arm's half
 
 
-def test_generate_with_followups_and_a_habitual_teacher_records_both_in_the_settings(
+def test_generate_with_followups_a_habitual_teacher_and_table_only_images_records_them(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     out = tmp_path / "f.h5"
     args = ["generate", "--task", "wipe-marker", "--count", "2", "--out", str(out), "--workers", "1"]
-    assert main([*args, "--followups", "1", "--reverse-probability", "0", "--no-progress"]) == 0
+    options = ["--followups", "1", "--reverse-probability", "0", "--table-only"]
+    assert main([*args, *options, "--no-progress"]) == 0
     with DemoDataset(out, WipeDemo) as dataset:
         assert dataset.settings["followup_fraction"] == 1.0 and dataset.settings["generator_version"] == 2
-        assert dataset.settings["teacher"]["reverse_probability"] == 0.0
+        assert dataset.settings["teacher"]["reverse_probability"] == 0.0 and dataset.settings["table_only"]
     capsys.readouterr()
     # resuming with other settings is refused: the set would mix two kinds of demos
     assert main([*args[:4], "3", *args[5:], "--no-progress"]) == 2

@@ -181,6 +181,19 @@ def test_follow_up_demos_show_the_remnants_of_an_earlier_pass_and_wipe_them(
     assert seen >= 3, "the earlier pass cleaned nearly every table: no follow-up demo to check"
 
 
+def test_table_only_images_are_black_off_the_table_and_unchanged_on_it(records: list[DemoRecord]) -> None:
+    settings = WipeDemoSettings(table_only=True)
+    masked_maker = WipeDemoMaker(settings, dataset_calibration(settings).G)
+    for i in (0, 1):
+        whole, masked = records[i].demo, masked_maker.record(i, SEED).demo
+        on_table = table_mask_virtual(records[i].scene.table, inset_px=0.0)
+        assert whole.virtual_image[~on_table].max() > 50  # the floor beside the table is in view
+        assert masked.virtual_image[~on_table].max() == 0
+        np.testing.assert_array_equal(masked.virtual_image[on_table], whole.virtual_image[on_table])
+        np.testing.assert_array_equal(masked.raw_image, whole.raw_image)
+        np.testing.assert_array_equal(masked.trajectory, whole.trajectory)
+
+
 def test_remaining_dirt_keeps_visible_ink_and_lentils_on_the_table(records: list[DemoRecord]) -> None:
     marker = next(r for r in records if r.demo.task == "wipe-marker")
     world = TableWorld.from_scene(marker.scene)
