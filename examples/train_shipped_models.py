@@ -57,8 +57,9 @@ QUICK = {
 #: GMR path, a conditional mean, averages the four orders into a short stroke at the stain's centre
 #: (one pass of the mean of 40 default demos leaves 33 % of the marker, of habitual ones 11 %, of a
 #: single demo 8 %). Half the wipes are follow-ups: the table after an earlier, imperfect pass
-#: (``sim.wipe_demos``), so the planner learns the repetitions after the first.
-GENERATE_OPTIONS = {"gmm_small": "--reverse-probability 0 --followups 0.5", "ddmp": ""}
+#: (``sim.wipe_demos``), so the planner learns the repetitions after the first. The images are
+#: table-only, as ``tableclean clean`` shows them to the planner.
+GENERATE_OPTIONS = {"gmm_small": "--reverse-probability 0 --followups 0.5 --table-only", "ddmp": ""}
 #: Object images for the D-DMP's stage 1: (count, scene seed); the scenes differ from the sets'.
 OBJECTS = (16, 10_000)
 #: The fresh validation sets: (demos, seed), generated with the model's options again by the test.
