@@ -116,7 +116,8 @@ def object_patches(count: int, seed: int, path: Path) -> Path:
 
 def ship(name: str, planner: str, task: str, count: int, options: str, work: Path, out: Path) -> dict:
     extra = GENERATE_OPTIONS[name]
-    data = work / f"{task}{count}{extra.replace('--', '_').replace(' ', '')}.h5"
+    suffix = extra.replace("--", "_").replace(" ", "")  # the options in the file names
+    data = work / f"{task}{count}{suffix}.h5"
     run = work / "runs" / name
     generate(task, count, SEED, data, extra)
     extra_args = extra.split()
@@ -133,7 +134,7 @@ def ship(name: str, planner: str, task: str, count: int, options: str, work: Pat
     demo_type: type[WipeDemo] | type[SweepDemo] = WipeDemo if task == "wipe" else SweepDemo
     dataset: DemoDataset[Any] = DemoDataset(data, demo_type)
     val_count, val_seed = VALIDATION[name]
-    val_data = work / f"{task}{val_count}_seed{val_seed}{extra.replace('--', '_').replace(' ', '')}.h5"
+    val_data = work / f"{task}{val_count}_seed{val_seed}{suffix}.h5"
     generate(task, val_count, val_seed, val_data, extra)
     history = payload["history"]
     record = {
