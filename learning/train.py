@@ -189,8 +189,7 @@ class TrainConfig:
         learned_temperature: D-DMP: a learned soft-argmax gain (``DdmpPlannerConfig``).
         learning_rate: Adam's learning rate of the GMM planner (the D-DMP uses paper 2's schedules).
         lr_drop_epochs: GMM: run the last this many epochs at a tenth of ``learning_rate``;
-            0 (default): constant. At a constant rate the weights keep moving by a step's noise,
-            and the closed-loop result swings from one epoch to the next; the drop settles them.
+            0 (default): a constant rate.
         gamma: gain of the covariance term of paper 1 eq. 7.
         dropout: GMM dropout on the fully connected layers; None: the architecture's default.
         augment_factor: GMM augmentation factor (21 in paper 1); 1 trains on the demos as stored.

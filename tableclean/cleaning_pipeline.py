@@ -173,13 +173,14 @@ class CleanConfig:
             mirrored back. Each arm keeps its own kinematic errors, which its own G corrects.
         table_only: show a learned planner the table only: virtual pixels whose centre is off
             the table (the scene's rectangle, where G puts it) are set to black before planning.
-            The lower the table, the more floor the camera sees around it in the virtual image
-            (at -0.15 m several times the floor area of the recording height, -0.01 m), and a
-            planner trained at the recording height plans off that floor: with the shipped
-            GMM on 8 scenes at -0.10 m the marker area left after 5 repetitions was 44 % with
-            the floor in view and 8.5 % without it. It also hides whatever lies off the table
-            (paper 1 Fig. 11's red patch) from the planner. The scripted baseline segments
-            the table itself and is not affected.
+            The lower the table, the wider the band of floor the camera sees around it in the
+            virtual image, and a planner trained at the recording height (-0.01 m) plans off
+            that floor: with a GMM trained on whole images, on 8 scenes at -0.10 m, the marker
+            area left after 5 repetitions was 44 % with the floor in view and 8.5 % without
+            it. The shipped GMM is trained on table-only images too (``generate
+            --table-only``). It also hides whatever lies off the table (paper 1 Fig. 11's red
+            patch) from the planner. The scripted baseline segments the table itself and is
+            not affected.
     """
 
     repetitions: int = 5
