@@ -71,9 +71,14 @@ DEFAULT_HEAD_POSTURE = {"neck_pitch": -35 * _DEG, "eyes_tilt": -25 * _DEG}
 NEUTRAL_ARM = np.array([-40.0, 30.0, 0.0, 60.0, 0.0, 0.0, 0.0]) * _DEG
 
 #: The paper's table (50 x 50 cm) in front of the robot; the right arm reaches
-#: x in [-0.45, -0.20], y in [0, 0.25] (the left arm: y mirrored). Heights are
-#: the paper's recording height (-1 cm) and test heights (-5, -10, -15 cm).
-ICUB_TABLE_X = (-0.55, -0.05)
+#: x in [-0.45, -0.20], y in [0, 0.25] (the left arm: y mirrored). The table's
+#: near edge is the band's near edge, so that corner o (the lentils' target, the
+#: table corner nearest the robot on the arm's side) is the band's own corner and
+#: the sponge can drag lentils into it. The band's near edge is about as near the
+#: body as the hand gets at the lowest table: at h_t = -0.15 m a drag to x = -0.20
+#: misses by 10 mm at y = 0.02 and 8 mm at y = 0.05 (0.2 mm from y = 0.12 out).
+#: Heights are the paper's recording height (-1 cm) and test heights (-5, -10, -15 cm).
+ICUB_TABLE_X = (-0.70, -0.20)
 ICUB_TABLE_Y = (-0.25, 0.25)
 ICUB_REACH_X = (-0.45, -0.20)
 ICUB_REACH_Y = {"right": (0.0, 0.25), "left": (-0.25, 0.0)}

@@ -36,6 +36,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from tableclean.errors import SceneError, SceneVersionError
+from tableclean.robots.icub import ICUB_TABLE_X, ICUB_TABLE_Y
 from tableclean.vision.atomic_files import write_text_atomic
 
 FloatArray = NDArray[np.float64]
@@ -363,8 +364,11 @@ ICUB_ARMS = ("right", "left")
 
 
 def default_icub_table(height: float = -0.01) -> Table:
-    """The iCub table of ``tableclean.robots``: x in [-0.55, -0.05], y in [-0.25, 0.25] [m], at ``height``."""
-    return Table(height=height, center=(-0.30, 0.0), size=(0.5, 0.5))
+    """The iCub table of ``tableclean.robots`` (:data:`~tableclean.robots.icub.ICUB_TABLE_X`,
+    ``ICUB_TABLE_Y``): x in [-0.70, -0.20], y in [-0.25, 0.25] [m], at ``height``."""
+    (x0, x1), (y0, y1) = ICUB_TABLE_X, ICUB_TABLE_Y
+    centre = (round((x0 + x1) / 2, 9), round((y0 + y1) / 2, 9))  # edges at the constants, no round-off
+    return Table(height=height, center=centre, size=(round(x1 - x0, 9), round(y1 - y0, 9)))
 
 
 def default_kuka_table() -> Table:

@@ -175,13 +175,13 @@ def _look(rng: np.random.Generator, settings: LookSettings) -> tuple[Lighting, l
     distractors: list[Distractor] = []
     if rng.random() < settings.distractor_probability:
         # An eraser on the table, in the other arm's half: at least 7 cm from the dirt (y >= 0).
-        center = (float(rng.uniform(-0.45, -0.15)), float(rng.uniform(-0.22, -0.10)))
+        center = (float(rng.uniform(-0.45, -0.25)), float(rng.uniform(-0.22, -0.10)))
         size = (float(rng.uniform(0.04, 0.06)), float(rng.uniform(0.015, 0.025)))
         yaw = float(rng.uniform(-math.pi, math.pi))
         distractors.append(Distractor("rectangle", center, size, DISTRACTOR_COLORS[0], yaw))
     if rng.random() < settings.distractor_probability:
-        # A person's shirt beyond the table's far edge (x < -0.55), in the camera's view.
-        center = (float(rng.uniform(-0.85, -0.72)), float(rng.uniform(-0.2, 0.2)))
+        # A person's shirt beyond the table's far edge (x < -0.70); the camera sees it at the lower tables.
+        center = (float(rng.uniform(-1.0, -0.90)), float(rng.uniform(-0.2, 0.2)))
         size = (float(rng.uniform(0.25, 0.35)), float(rng.uniform(0.35, 0.5)))
         color = DISTRACTOR_COLORS[int(rng.integers(1, len(DISTRACTOR_COLORS)))]
         distractors.append(Distractor("ellipse", center, size, color, float(rng.uniform(-0.3, 0.3))))

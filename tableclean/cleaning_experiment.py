@@ -13,7 +13,7 @@ The protocol, as the paper ran it on the iCub:
 Beside the learned planner, every scene is also cleaned by the non-learned baseline
 (:class:`~tableclean.scripted_baseline.ScriptedBaseline`: segment, then script), and both
 run again with distractors (paper 1, Fig. 11): an eraser on the table and a red shirt at
-the view's far edge.
+the view's side edge, beside the table.
 
 Scores per repetition: m1 (eq. 8, marker area left [%]) and m2 (eq. 9, lentil centroid to
 corner o [m]), each by segmentation of the virtual image as the paper measured them, and
@@ -21,10 +21,11 @@ from the simulator's ground truth (m1 ink-weighted: faint ink the segmentation m
 still counts). The outputs are figures like paper 1 Figs. 7-11, a markdown report beside
 the paper's numbers and a JSON of every value.
 
-**Geometry.** Corner o lies 15 cm in front of the band the hand reaches (x up to
-:data:`~tableclean.robots.icub.ICUB_REACH_X` [1] = -0.20 m against the table edge at -0.05 m):
-lentils pushed by the sponge stop about a half sponge depth beyond the band, so m2 cannot
-fall much below :func:`lentil_distance_floor` (0.13 m at the reach band's corner).
+**Geometry.** Corner o is the corner of the band the hand reaches (the table's near edge
+is the band's near edge, :data:`~tableclean.robots.icub.ICUB_TABLE_X`), so the sponge can
+drag lentils into it. For a table placed farther out, the lentils the sponge pushes stop
+about a half sponge depth beyond the band, and :func:`lentil_distance_floor` says how close
+to o that is.
 """
 
 from __future__ import annotations
@@ -88,10 +89,12 @@ SPONGE_HALF_DEPTH = TeacherConfig().sponge_depth / 2
 
 def lentil_distance_floor(arm: str, corner: tuple[float, float]) -> float:
     """The smallest m2 [m] the sponge can push a lentil to: from corner o to the reach band's
-    nearest corner, moved a half sponge depth toward o (the lentils ride ahead of the sponge)."""
+    nearest corner, moved a half sponge depth toward o (the lentils ride ahead of the sponge)
+    but not past o (beyond the table's edge they fall off). 0 when o is within that reach."""
     (_, x_hi), (y_lo, y_hi) = ICUB_REACH_X, ICUB_REACH_Y[arm]
-    reach = np.array([x_hi + SPONGE_HALF_DEPTH, y_hi if corner[1] > 0 else y_lo])
-    return float(np.linalg.norm(reach - np.asarray(corner, dtype=float)))
+    x = min(x_hi + SPONGE_HALF_DEPTH, corner[0])
+    y = min(y_hi, corner[1]) if corner[1] > 0 else max(y_lo, corner[1])
+    return float(np.hypot(x - corner[0], y - corner[1]))
 
 
 @dataclass(frozen=True)
@@ -199,7 +202,8 @@ class Experiment(NamedTuple):
 
 def with_distractors(scene: TableScene, seed: int) -> TableScene:
     """The scene with paper 1's Fig. 11 distractors: an eraser on the table, in the other arm's
-    half (7 cm or more from the dirt), and a red shirt beyond the table's far edge, in view."""
+    half (7 cm or more from the dirt), and a red shirt beside the table on the arm's side, 1 cm
+    or more beyond its edge: at the camera image's side edge at every paper height."""
     rng = np.random.default_rng(seed)
     side = -1.0 if scene.arm == "right" else 1.0  # the other arm's half
     eraser = Distractor(
@@ -211,8 +215,8 @@ def with_distractors(scene: TableScene, seed: int) -> TableScene:
     )
     shirt = Distractor(
         "ellipse",
-        (float(rng.uniform(-0.82, -0.75)), float(rng.uniform(-0.15, 0.15))),
-        (0.3, 0.45),
+        (float(rng.uniform(-0.55, -0.45)), -side * float(rng.uniform(0.37, 0.40))),
+        (0.3, 0.2),
         DISTRACTOR_COLORS[1],
         float(rng.uniform(-0.3, 0.3)),
     )
@@ -413,7 +417,8 @@ def plot_repetitions(results: Paper1Results, task: str, path: Path) -> Path:
             ax.plot(r, np.nanmean(seg, axis=0), color=colour, ls="--", alpha=0.7)
         if task == "lentils":
             floor = lentil_distance_floor(results.config.arm, results.select(task)[0].run.scene.corner_o)
-            ax.axhline(floor, color="grey", ls=":", label=f"reach floor {floor:.3f} m")
+            if floor > 0:
+                ax.axhline(floor, color="grey", ls=":", label=f"reach floor {floor:.3f} m")
         ax.axhline(TARGETS[task], color="red", ls=":", lw=1, label=f"target {TARGETS[task]:g}")
         ax.set_title(f"{planner} planner, {results.config.arm} arm")
         ax.set_xlabel("repetition (dashed: segmentation)")
@@ -555,12 +560,14 @@ def markdown_report(results: Paper1Results) -> str:
             lines.append(f"- {row['task']}: {per}")
     if "lentils" in cfg.tasks and results.select("lentils"):
         corner = results.select("lentils")[0].run.scene.corner_o
-        lines += [
-            "",
-            f"Lentils: corner o = ({corner[0]:.3f}, {corner[1]:.3f}) m lies beyond the reach band "
-            f"(x <= {ICUB_REACH_X[1]:g} m); a lentil pushed to the band's corner ends "
-            f"{lentil_distance_floor(cfg.arm, corner):.3f} m from o, the floor of m2 here.",
-        ]
+        floor = lentil_distance_floor(cfg.arm, corner)
+        where = (
+            f"lies beyond the reach band (x <= {ICUB_REACH_X[1]:g} m); a lentil pushed to the band's "
+            f"corner ends {floor:.3f} m from o, the floor of m2 here."
+            if floor > 0
+            else f"is within the sponge's reach (band x <= {ICUB_REACH_X[1]:g} m): the floor of m2 here is 0."
+        )
+        lines += ["", f"Lentils: corner o = ({corner[0]:.3f}, {corner[1]:.3f}) m {where}"]
     lines += [
         "",
         "Calibration marker error before -> after G, per height: "

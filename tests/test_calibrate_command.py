@@ -90,7 +90,7 @@ def test_bad_input_is_a_clear_error_and_writes_no_file(
         markers = TableMarkers((0, 1, 2), np.array([[-0.4, 0.05], [-0.4, 0.2], [-0.25, 0.1]]))
     if case == "collinear":
         markers = TableMarkers(
-            (0, 1, 2, 3), np.array([[-0.41, 0.06], [-0.35, 0.10], [-0.29, 0.14], [-0.23, 0.18]])
+            (0, 1, 2, 3), np.array([[-0.44, 0.06], [-0.38, 0.10], [-0.32, 0.14], [-0.26, 0.18]])
         )
     image, positions = render_marked_table(tmp_path, markers)
     if case == "wrong size":

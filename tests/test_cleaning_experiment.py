@@ -68,25 +68,31 @@ def test_runs_repeat_exactly_with_the_seed() -> None:
     assert "| marker | learned | plain | 1 |" in markdown_report(a)
 
 
-def test_lentil_runs_report_the_reach_floor(tmp_path: Path) -> None:
+def test_lentil_runs_report_where_corner_o_lies(tmp_path: Path) -> None:
     planner = load_gmm_planner(None)
     config = Paper1Config(1, 1, (-0.10,), ("lentils",), baseline=False, distractors=False)
     results = run_paper1(config, planner, progress=False)
     write_paper1_outputs(results, tmp_path)
-    assert "floor of m2" in (tmp_path / "report.md").read_text()
+    assert "is within the sponge's reach" in (tmp_path / "report.md").read_text()
     assert (tmp_path / "fig10_lentils_top4.png").is_file()
 
 
 def test_lentil_floor_is_the_distance_from_the_reach_corner() -> None:
-    # the band's corner (-0.20, -0.25) plus a half sponge depth (2 cm) toward o = (-0.05, -0.25)
+    # the default table: o = (-0.20, -0.25) is the band's own corner
+    assert lentil_distance_floor("left", (-0.20, -0.25)) == 0.0
+    # a table 15 cm nearer the robot: the band's corner (-0.20, -0.25) plus a half sponge
+    # depth (2 cm) toward o = (-0.05, -0.25)
     assert lentil_distance_floor("left", (-0.05, -0.25)) == pytest.approx(0.13)
+    assert lentil_distance_floor("right", (-0.05, 0.30)) == pytest.approx(np.hypot(0.13, 0.05))
 
 
-def test_distractors_lie_in_the_other_arms_half_and_beyond_the_far_edge() -> None:
+def test_distractors_lie_in_the_other_arms_half_and_beside_the_table() -> None:
     scene = random_table_scene(2, "marker", "left", -0.10)
     eraser, shirt = with_distractors(scene, 2).distractors
-    assert eraser.center[1] > 0.05 and -0.55 < eraser.center[0] < -0.05
-    assert shirt.center[0] < -0.55 and shirt.color[0] > 150
+    (x_far, x_near), (y_left, _) = scene.table.x_range, scene.table.y_range
+    assert eraser.center[1] > 0.05 and x_far < eraser.center[0] < x_near
+    # on the left arm's side (y < 0), its nearest point 1 cm or more beyond the table's edge
+    assert shirt.center[1] + shirt.size[1] / 2 < y_left - 0.01 and shirt.color[0] > 150
 
 
 def test_bad_settings_are_refused() -> None:

@@ -227,7 +227,7 @@ def test_a_drag_toward_the_corner_reduces_m2() -> None:
     before = lentil_metrics(world.lentils, world.initial_scene.corner_o)
     c = centers.mean(axis=0)
     direction = (corner - c) / np.linalg.norm(corner - c)
-    path = line(tuple(c - 0.07 * direction), tuple(c + 0.7 * np.linalg.norm(corner - c) * direction))
+    path = line(tuple(c - 0.07 * direction), tuple(c + 0.5 * np.linalg.norm(corner - c) * direction))
     world.wipe(SpongePath(path, np.full(len(path), TARGET_FORCE)))
     after = lentil_metrics(world.lentils, world.initial_scene.corner_o)
     assert after.m2 < before.m2 - 0.08

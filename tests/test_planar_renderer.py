@@ -65,10 +65,11 @@ def test_ground_truth_virtual_image_shows_the_table_by_eq3(textures: dict[str, T
     virtual = renderer.render_virtual()
     mask = renderer.table_mask_virtual()
     assert virtual.shape == (240, 320, 3)
-    # the table x [-0.55, -0.05], y [-0.25, 0.25] is rows 108-228, columns 100-220; the mask keeps
-    # the pixels more than one pixel inside
+    # the table x [-0.70, -0.20], y [-0.25, 0.25] is rows 72-192, columns 100-220; the mask keeps
+    # the pixels one pixel or more inside (row 191's centre lies exactly 1 px inside: round-off
+    # decides that tie)
     rows, cols = np.nonzero(mask)
-    assert (rows.min(), rows.max(), cols.min(), cols.max()) == (110, 226, 101, 218)
+    assert (rows.min(), cols.min(), cols.max()) == (74, 101, 218) and rows.max() in (190, 191)
     outside = ~renderer.table_mask_virtual(inset_px=-1.0)
     assert (virtual[outside] == renderer.settings.floor_rgb).all()
 

@@ -126,7 +126,7 @@ def test_json_carries_version_and_kind_first() -> None:
         ("dirt.0.points.5", [0.0, "a"], "dirt[0].points[5][1]"),
         ("dirt.0.points.5", [0.0], "dirt[0].points[5]"),
         ("dirt.1.points.1", [-0.3, 0.4], "dirt[1].points[1]"),  # off the table
-        ("dirt.2.centers.3", [-0.6, 0.0], "dirt[2].centers[3]"),  # off the table
+        ("dirt.2.centers.3", [-0.75, 0.0], "dirt[2].centers[3]"),  # off the table
         ("dirt.0.width", "thick", "dirt[0].width"),
         ("dirt.0.width", 0.5, "dirt[0].width"),  # 50 cm: not metres of a marker
         ("dirt.0.width", True, "dirt[0].width"),
@@ -233,7 +233,7 @@ def test_values_are_normalised_to_plain_tuples() -> None:
 
 
 def test_corner_o_is_largest_x_and_largest_y() -> None:
-    assert table_scene().corner_o == pytest.approx((-0.05, 0.25))
+    assert table_scene().corner_o == pytest.approx((-0.20, 0.25))
 
 
 def test_dustpan_contains_its_rotated_rectangle() -> None:
@@ -257,7 +257,7 @@ def test_default_camera_looks_down_at_the_table() -> None:
 @settings(max_examples=40, deadline=None)
 @given(
     points=st.lists(
-        st.tuples(st.floats(-0.55, -0.05, allow_nan=False), st.floats(-0.25, 0.25, allow_nan=False)),
+        st.tuples(st.floats(-0.70, -0.20, allow_nan=False), st.floats(-0.25, 0.25, allow_nan=False)),
         min_size=2,
         max_size=30,
     ),
@@ -275,4 +275,4 @@ def test_any_valid_stroke_scene_round_trips_exactly(
 def test_corner_o_of_the_left_arm_is_the_mirror_corner() -> None:
     from dataclasses import replace
 
-    assert replace(table_scene(), arm="left").corner_o == pytest.approx((-0.05, -0.25))
+    assert replace(table_scene(), arm="left").corner_o == pytest.approx((-0.20, -0.25))

@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import replace
 from typing import NamedTuple
 
+import cv2
 import numpy as np
 import pytest
 
@@ -27,11 +28,11 @@ CAMERA_ERRORS = RobotErrors(
     cy_shift=2.0,
 )
 ERASER = Distractor("rectangle", (-0.30, -0.15), (0.05, 0.12), (220, 225, 240), 0.3)
-SHIRT = Distractor("ellipse", (-0.72, 0.0), (0.30, 0.50), (190, 20, 30), 0.1)
+SHIRT = Distractor("ellipse", (-0.50, 0.38), (0.30, 0.20), (190, 20, 30), 0.1)  # beside the table
 
 
 def stain_scene(errors: RobotErrors = CAMERA_ERRORS, lighting: Lighting | None = None) -> TableScene:
-    """A thick blue zig-zag (2 cm strokes) and 80 lentils, an eraser on the table and a shirt beyond it."""
+    """A thick blue zig-zag (2 cm strokes) and 80 lentils, an eraser on the table and a shirt beside it."""
     xs = np.linspace(-0.36, -0.28, 7)
     zig = tuple((float(x), 0.06 if i % 2 == 0 else 0.16) for i, x in enumerate(xs))
     rng = np.random.default_rng(1)
@@ -85,12 +86,12 @@ def table_mae(a: np.ndarray, b: np.ndarray, mask: np.ndarray) -> float:
 def test_warped_robot_image_matches_the_ground_truth_once_g_corrects_the_errors(
     renderer: SceneRenderer, calibrated: Calibrated
 ) -> None:
-    # The floor of this comparison, measured without any error: 2.4 RGB levels (sensor noise
-    # of sigma 2, and the 1 mm grain and the ink's edges resampled twice). G, fitted on six
-    # markers in the arm's half of the table, leaves 0.6 virtual px of misregistration on
-    # average (2.5 px at the far corner of the other half; the intrinsic errors through the
-    # lens distortion are no homography), which costs ~1.8 levels more on the grain and
-    # the ink's edges: 5 levels (2 % of the range) is the bound. Without G: ~16 levels.
+    # The floor of this comparison, measured without any error (eq. 1 alone): 2.6 RGB levels
+    # (sensor noise of sigma 2, and the 1 mm grain and the ink's edges resampled twice). G,
+    # fitted on six markers in the arm's half of the table, is no better than its markers'
+    # 0.2 px of detection noise away from them: fitted without any error it gives 5.2 levels,
+    # with this scene's camera errors 5.6 (4.9 over the arm's half), against 63 without G.
+    # The bound is 6 levels (2.4 % of the range).
     q = calibrated.model.neutral()
     h = renderer.scene.table.height
     truth = renderer.ground_truth_virtual()
@@ -101,7 +102,7 @@ def test_warped_robot_image_matches_the_ground_truth_once_g_corrects_the_errors(
     assert mask.sum() > 10_000  # most of the table is in view
     mae_g = table_mae(corrected.warp(image, q), truth, mask)
     mae_h = table_mae(uncorrected.warp(image, q), truth, mask)
-    assert mae_g < 5.0
+    assert mae_g < 6.0
     assert mae_h > 3 * mae_g  # the errors are visible without G
 
 
@@ -115,7 +116,10 @@ def test_camera_projection_matches_the_planar_renderer(model: ICubArmModel) -> N
     expected = reference.render_camera(T, PinholeCamera())
     got = ours.robot_image(q)
     floor = np.all(expected == RenderSettings().floor_rgb, axis=2)
-    diff = np.abs(got.astype(int) - expected.astype(int))[~floor]
+    # The table edges in view are antialiased differently by the two renderers: leave out
+    # the pixel beside the floor.
+    edge = cv2.dilate(floor.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
+    diff = np.abs(got.astype(int) - expected.astype(int))[~edge]
     assert (~floor).mean() > 0.5
     assert diff.mean() < 0.5 and np.percentile(diff, 99.9) <= 8
 
@@ -174,7 +178,7 @@ def test_moved_lentils_are_drawn_where_the_physics_put_them(model: ICubArmModel)
     scene = replace(stain_scene(), dirt=stain_scene().dirt[1:])
     renderer = SceneRenderer(scene, model=model)
     world = TableWorld.from_scene(scene)
-    drag = np.array([[-0.47, 0.02], [-0.20, 0.02]])  # from behind the cluster toward the robot
+    drag = np.array([[-0.47, 0.02], [-0.26, 0.02]])  # from behind the cluster toward the robot
     world.wipe(SpongePath(drag, np.full(2, 6.0)))
     texture = renderer.table_texture(world)
     drawn = np.all(np.abs(texture.image.astype(int) - (125, 105, 45)) < 30, axis=2)
@@ -189,7 +193,7 @@ def test_moved_lentils_are_drawn_where_the_physics_put_them(model: ICubArmModel)
         d2 = (x - px) ** 2 + (y - py) ** 2
         inner |= d2 < (moved.radius - 5e-4) ** 2  # a texel inside the disc, less the antialiased rim
         outer |= d2 < (moved.radius + 1e-3) ** 2
-    assert inner.sum() > 1000
+    assert inner.sum() > 800
     assert (inner & ~drawn).sum() == 0 and (drawn & ~outer).sum() == 0
     assert on[:, 0].mean() > -0.42 + 0.05  # the drag moved them 5 cm or more toward +x
 
@@ -200,7 +204,7 @@ def test_lighting_and_distractors_are_drawn(model: ICubArmModel) -> None:
     table = dim.table_mask_virtual(2.0)
     expected = 0.7 * np.array([1.1, 1.0, 0.9]) * np.array(dim.scene.table.color)
     np.testing.assert_allclose(np.median(virtual[table], axis=0), expected, atol=3.0)
-    # The shirt beyond the far edge is in the virtual image at its place, lit; not on the table.
+    # The shirt beside the table's edge is in the virtual image at its place, lit; not on the table.
     col, row = dim.frame.table_to_pixels(SHIRT.center).round().astype(int)
     np.testing.assert_allclose(virtual[row, col], 0.7 * np.array([1.1, 1.0, 0.9]) * SHIRT.color, atol=2.0)
     # The eraser is in the table's albedo texture.

@@ -39,7 +39,8 @@ def test_baseline_drags_lentils_toward_the_corner() -> None:
 def test_a_clean_table_gives_a_clear_error() -> None:
     scene = random_table_scene(8, "lentils", "right", -0.10)
     image = CleaningPipeline(scene, ScriptedBaseline(scene)).image.copy()
-    (c0, r0), (c1, r1) = VIRTUAL_FRAME.table_to_pixels([(-0.55, -0.25), (-0.05, 0.25)]).astype(int)
+    (x0, x1), (y0, y1) = scene.table.x_range, scene.table.y_range
+    (c0, r0), (c1, r1) = VIRTUAL_FRAME.table_to_pixels([(x0, y0), (x1, y1)]).astype(int)
     table = image[r0:r1, c0:c1]
     table[:] = np.median(table[table.max(axis=2) > 150], axis=0).astype(np.uint8)  # paint the lentils over
     with pytest.raises(SimulationError, match="sees no dirt"):

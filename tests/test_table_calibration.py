@@ -163,7 +163,7 @@ def test_fewer_than_four_markers_found_is_a_clear_error(world: CalibrationWorld,
 
 def test_collinear_markers_are_rejected(left: ICubArmModel) -> None:
     line = TableMarkers(
-        (0, 1, 2, 3), np.array([[-0.41, -0.06], [-0.35, -0.10], [-0.29, -0.14], [-0.23, -0.18]])
+        (0, 1, 2, 3), np.array([[-0.44, -0.06], [-0.38, -0.10], [-0.32, -0.14], [-0.26, -0.18]])
     )
     world = CalibrationWorld(left, HEIGHT, markers=line, errors=KinematicErrors.none())
     q = left.neutral()
@@ -176,7 +176,7 @@ def test_collinear_markers_are_rejected(left: ICubArmModel) -> None:
 
 def test_duplicated_markers_are_rejected(world: CalibrationWorld, left: ICubArmModel) -> None:
     q = left.neutral()
-    copy = TableMarkers((2,), np.array([[-0.20, 0.15]]))  # a second marker 2, on the other side
+    copy = TableMarkers((2,), np.array([[-0.26, 0.15]]))  # a second marker 2, on the other side
     texture = TableTexture.plain(left.workspace).with_markers(world.markers).with_markers(copy)
     image = PlanarRenderer(texture, HEIGHT).render_camera(world.truth.camera_pose(q), world.true_camera)
     measured = {i: np.append(world.markers.centre_of(i), HEIGHT) for i in world.markers.ids}

@@ -40,7 +40,7 @@ def test_markers_are_drawn_upright_at_their_positions(robot: ICubArmModel) -> No
 
 
 def test_marker_off_the_table_is_rejected(robot: ICubArmModel) -> None:
-    layout = TableMarkers((0,), np.array([[-0.54, 0.0]]))
+    layout = TableMarkers((0,), np.array([[-0.69, 0.0]]))
     with pytest.raises(SimulationError, match="does not fit on the table"):
         TableTexture.plain(robot.workspace).with_markers(layout)
 
