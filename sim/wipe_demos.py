@@ -94,8 +94,9 @@ FloatArray = NDArray[np.float64]
 #: Name and version of this generator, stored in every data set's settings.
 GENERATOR = "tableclean.sim.wipe_demos"
 #: 2: follow-up demos (``followup_fraction``, ``followup_offset``) and table-only images
-#: (``table_only``); with neither a set holds the same demos as version 1.
-GENERATOR_VERSION = 2
+#: (``table_only``); with neither a set holds the same demos as version 1. 3: the table's near
+#: edge at the reach band's (x -0.20 m), and lentil drags that stop before the lentils fall off.
+GENERATOR_VERSION = 3
 #: What ``task`` may be: one of paper 1's two tasks, or ``"wipe"`` for both (even indices
 #: marker, odd indices lentils, so any prefix of a set is balanced).
 TASK_CHOICES = (*WIPE_TASKS, "wipe")

@@ -55,6 +55,10 @@ Range = tuple[float, float]
 TEACHER_POINTS = 200
 #: Distance kept from the reach band's edges [m]: the tracker clips beyond the band.
 REACH_MARGIN = 0.003
+#: A lentil drag stops with the lentils it pushes this far inside the table's edge [m]: about
+#: the hand's execution error (1.5-1.7 cm measured with the scenes' kinematic errors, which G
+#: does not remove from the hand).
+LENTIL_EDGE_MARGIN = 0.015
 #: Arc-length spacing of the dense path before time sampling [m]: 2 mm, far under a stroke's turn.
 DENSE_SPACING = 0.002
 #: Below this radius of curvature [m] the two-thirds power law slows the hand; 5 cm, a wipe's turn.
@@ -310,11 +314,15 @@ def lentil_drag(
 ) -> TeacherPath:
     """A drag of the scene's lentils toward corner o, in one or two strokes.
 
-    The drag runs from the cluster's centroid c toward o (:attr:`TableScene.corner_o`),
-    from behind the cluster (the sponge's leading edge ``behind`` beyond its rear) to
-    where that line leaves the reach band. A cluster wider than 80 % of the swath, and
-    at random a narrower one, is dragged in two side-by-side strokes a half swath
-    apart; between them the hand loops back beside the cluster, outside its extent.
+    The drag runs from behind the cluster (the sponge's leading edge ``behind`` beyond
+    its rear) through its centroid c toward where the hand stops when it has brought the
+    lentils into corner o (:attr:`TableScene.corner_o`): o moved inside the table by the
+    lentils' lead on the sponge plus :data:`LENTIL_EDGE_MARGIN`. Each stroke ends where
+    it leaves the reach band, or earlier, where the lentils ahead of the sponge come within
+    :data:`LENTIL_EDGE_MARGIN` of the table's edge. A cluster wider than 80 % of the swath,
+    and at random a narrower one, is dragged in two side-by-side strokes a half swath
+    apart; between them the hand loops back beside the cluster, outside its extent, on
+    the side where the loop keeps the lentils on the table (one stroke if neither does).
 
     Args:
         scene: a table scene with at least one lentil set.
@@ -334,43 +342,66 @@ def lentil_drag(
     centers = np.vstack([s.centers_array() for s in scene.lentil_sets])
     radius = max(s.radius for s in scene.lentil_sets)
     c = centers.mean(axis=0)
-    to_corner = np.asarray(scene.corner_o) - c
-    angle = math.atan2(to_corner[1], to_corner[0]) + rng.normal(0.0, 0.25 * config.direction_spread * var)
+    # The pushed lentils ride a half sponge depth (plus their radius) ahead of the hand: stop
+    # with them LENTIL_EDGE_MARGIN inside the table, or they fall off its edge. The hand aims
+    # at where it stops when it brings them into corner o: o moved that far inside.
+    lead = config.sponge_depth / 2 + radius
+    (x0, x1), (y0, y1) = scene.table.x_range, scene.table.y_range
+    m = LENTIL_EDGE_MARGIN
+    table_in = ((x0 + m, x1 - m), (y0 + m, y1 - m))
+    o = np.asarray(scene.corner_o, dtype=float)
+    inward = np.array([-1.0 if o[0] >= (x0 + x1) / 2 else 1.0, -1.0 if o[1] >= (y0 + y1) / 2 else 1.0])
+    aim = o + inward * (m + lead)
+    to_aim = aim - c
+    angle = math.atan2(to_aim[1], to_aim[0]) + rng.normal(0.0, 0.25 * config.direction_spread * var)
     e_u, e_v = _axes(angle)
     u, v = (centers - c) @ e_u, (centers - c) @ e_v
     band = reach_band(scene.arm)
     start = float(u.min()) - radius - config.sponge_depth / 2 - config.behind
     start -= rng.uniform(0.0, config.behind_spread * var)
-    end = _exit_distance(c, e_u, band) - rng.uniform(0.0, 0.02 * var)
-    end = max(end, float(u.max()) + config.sponge_depth / 2)
-    v_lo, v_hi = float(v.min()) - radius, float(v.max()) + radius
-    width = config.sponge_width
-    two = (v_hi - v_lo) > 0.8 * width or rng.random() < config.two_stroke_probability * min(var, 1.0)
-    v_mid = 0.5 * (v_lo + v_hi) + rng.normal(0.0, 0.005 * var)
+    shortfall = rng.uniform(0.0, 0.02 * var)
 
     def at(a: float, b: float) -> FloatArray:
         return c + a * e_u + b * e_v
 
-    if not two:
-        waypoints = [at(start, v_mid), at(end, v_mid)]
-    else:
-        side = 1.0 if rng.random() < 0.5 or var == 0 else -1.0
-        first, second = v_mid - side * width / 4, v_mid + side * width / 4
-        outside = (v_hi if side > 0 else v_lo) + side * (width / 2 + 0.01)
-        waypoints = [
-            at(start, first),
-            at(end, first),
-            at(end - config.sponge_depth, outside),
-            at(start, outside),
-            at(start, second),
-            at(end, second),
-        ]
+    def lane_end(b: float) -> float:
+        """Where the lane b ends: at the band's edge, or with the lentils ahead at the table's."""
+        end = min(_exit_distance(at(0.0, b), e_u, band), _exit_distance(at(lead, b), e_u, table_in))
+        return max(end - shortfall, start + config.sponge_depth / 2)  # at the edge already: a nudge
+
+    # The sponge never moves with its centre nearer the table's edge than the lentils' lead:
+    # sideways (the loop back between two strokes) it would push them over.
+    lo = [max(b[0], t[0] + lead) for b, t in zip(band, table_in, strict=True)]
+    hi = [min(b[1], t[1] - lead) for b, t in zip(band, table_in, strict=True)]
+
+    def fits(point: FloatArray) -> bool:
+        return bool(np.all(point >= lo) and np.all(point <= hi))
+
+    v_lo, v_hi = float(v.min()) - radius, float(v.max()) + radius
+    width = config.sponge_width
+    two = (v_hi - v_lo) > 0.8 * width or rng.random() < config.two_stroke_probability * min(var, 1.0)
+    v_mid = 0.5 * (v_lo + v_hi) + rng.normal(0.0, 0.005 * var)
+    waypoints = [at(start, v_mid), at(lane_end(v_mid), v_mid)]
+    if two:
+        drawn = 1.0 if rng.random() < 0.5 or var == 0 else -1.0
+        for side in (drawn, -drawn):  # the loop goes round the side where it fits on the table
+            first, second = v_mid - side * width / 4, v_mid + side * width / 4
+            outside = (v_hi if side > 0 else v_lo) + side * (width / 2 + 0.01)
+            end_first = lane_end(first)
+            loop = [at(end_first - config.sponge_depth, outside), at(start, outside)]
+            if all(fits(point) for point in loop):
+                waypoints = [at(start, first), at(end_first, first), *loop]
+                waypoints += [at(start, second), at(lane_end(second), second)]
+                break
+        else:
+            two = False  # no room for the loop: one stroke
     points, duration = _time_parameterise(np.array(waypoints), rng, config, band)
     return TeacherPath(points, duration, 2 if two else 1, float(angle))
 
 
 def _exit_distance(origin: FloatArray, direction: FloatArray, band: tuple[Range, Range]) -> float:
-    """Distance [m] along ``direction`` from ``origin`` to the edge of the band (0 if outside)."""
+    """Distance [m] along ``direction`` from ``origin`` to where the line leaves the band;
+    negative when ``origin`` lies beyond the band's far side."""
     t = math.inf
     for axis, (lo, hi) in enumerate(band):
         d = float(direction[axis])
@@ -378,7 +409,7 @@ def _exit_distance(origin: FloatArray, direction: FloatArray, band: tuple[Range,
             t = min(t, (hi - origin[axis]) / d)
         elif d < -1e-12:
             t = min(t, (lo - origin[axis]) / d)
-    return max(t, 0.0)
+    return t
 
 
 def demonstrate(

@@ -58,7 +58,7 @@ def test_generate_with_followups_a_habitual_teacher_and_table_only_images_record
     options = ["--followups", "1", "--reverse-probability", "0", "--table-only"]
     assert main([*args, *options, "--no-progress"]) == 0
     with DemoDataset(out, WipeDemo) as dataset:
-        assert dataset.settings["followup_fraction"] == 1.0 and dataset.settings["generator_version"] == 2
+        assert dataset.settings["followup_fraction"] == 1.0 and dataset.settings["generator_version"] == 3
         assert dataset.settings["teacher"]["reverse_probability"] == 0.0 and dataset.settings["table_only"]
     capsys.readouterr()
     # resuming with other settings is refused: the set would mix two kinds of demos

@@ -161,6 +161,7 @@ def test_follow_up_demos_show_the_remnants_of_an_earlier_pass_and_wipe_them(
     settings = WipeDemoSettings(followup_fraction=1.0)
     follow_maker = WipeDemoMaker(settings, dataset_calibration(settings).G)
     seen = 0
+    m2_changes: list[float] = []
     for i, fresh in enumerate(records):
         record = follow_maker.record(i, SEED)
         # the same table as the fresh demo (drawn before the follow-up), with less dirt in view
@@ -172,13 +173,24 @@ def test_follow_up_demos_show_the_remnants_of_an_earlier_pass_and_wipe_them(
             continue
         seen += 1
         assert 5 < len(after) < len(before), f"demo {i}: {len(before)} -> {len(after)} dirt pixels"
-        floor = 0.9 if record.demo.task == "wipe-marker" else 0.7  # scattered lentils: the stragglers
+        if record.demo.task == "wipe-lentils":
+            # The drag never takes the remnant away from o, and brings a scattered one nearer; it
+            # leaves the lentils already by the table's edge where they are, so it need not pass
+            # over all of them.
+            world = TableWorld.from_scene(record.scene)
+            before_m2 = world_metrics(world).lentils
+            world.wipe(SpongePath.from_tracked(record.tracked))
+            after_m2 = world_metrics(world).lentils
+            assert before_m2 is not None and after_m2 is not None
+            m2_changes.append(after_m2.m2 - before_m2.m2)
+            assert m2_changes[-1] < 0.002, f"demo {i}: m2 {before_m2.m2:.3f} -> {after_m2.m2:.3f} m"
+            continue
         under = _share_under(after, record.demo.trajectory)
-        assert under > floor, f"{record.demo.task} {i}: {100 * under:.0f} % of the remnant under the path"
-        if record.demo.task == "wipe-marker":  # the remnant stroke is the ink the teacher can see
-            points = record.scene.strokes[0].points_array()
-            assert len(points) >= 10 and record.scene.strokes[0].width == pytest.approx(0.002)
+        assert under > 0.9, f"{record.demo.task} {i}: {100 * under:.0f} % of the remnant under the path"
+        points = record.scene.strokes[0].points_array()  # the remnant stroke: the ink the teacher sees
+        assert len(points) >= 10 and record.scene.strokes[0].width == pytest.approx(0.002)
     assert seen >= 3, "the earlier pass cleaned nearly every table: no follow-up demo to check"
+    assert m2_changes and min(m2_changes) < -0.01
 
 
 def test_table_only_images_are_black_off_the_table_and_unchanged_on_it(records: list[DemoRecord]) -> None:

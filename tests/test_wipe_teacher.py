@@ -134,7 +134,9 @@ def test_a_one_pass_lentil_drag_moves_the_cluster_toward_corner_o() -> None:
         world.wipe(SpongePath(path.points, np.full(TEACHER_POINTS, 6.0)))
         after = world_metrics(world).lentils
         assert before is not None and after is not None
-        assert after.m2 < before.m2 - 0.05, f"seed {seed}: m2 {before.m2:.3f} -> {after.m2:.3f} m"
+        assert after.m2 < before.m2 - 0.03, f"seed {seed}: m2 {before.m2:.3f} -> {after.m2:.3f} m"
+        # it stops before the lentils ahead of the sponge fall off (but for a few, spread sideways)
+        assert after.n_fallen <= 0.1 * (after.n_on_table + after.n_fallen)
 
 
 def test_teachers_refuse_scenes_without_their_dirt_and_bad_configs() -> None:
