@@ -45,11 +45,11 @@ from tableclean.vision.virtual_camera import VirtualCamera
 
 FloatArray = NDArray[np.float64]
 
-#: Margin inside the table edge that the segmentation ignores [virtual px]: 4 px (17 mm)
+#: Margin inside the table edge that the segmentation ignores [virtual px]: 3 px (12.5 mm)
 #: keep the floor, blurred in by the camera's sampling and moved in by G's misregistration
 #: (with 2 px the floor passed for ink along the near edge of a seeded scene), off the
 #: table colour.
-TABLE_INSET_PX = 4.0
+TABLE_INSET_PX = 3.0
 #: Band along the edge of the robot camera's view that the segmentation ignores [virtual px]:
 #: the warp's bilinear taps mix the black fill into the first pixel; 2 px leave a margin.
 VIEW_EDGE_PX = 2

@@ -369,8 +369,8 @@ def lentil_drag(
         end = min(_exit_distance(at(0.0, b), e_u, band), _exit_distance(at(lead, b), e_u, table_in))
         return max(end - shortfall, start + config.sponge_depth / 2)  # at the edge already: a nudge
 
-    # The sponge never moves with its centre nearer the table's edge than the lentils' lead:
-    # sideways (the loop back between two strokes) it would push them over.
+    # The loop back between two strokes moves the sponge sideways and back, so it keeps the
+    # lentils' lead (plus the margin) from every edge of the table.
     lo = [max(b[0], t[0] + lead) for b, t in zip(band, table_in, strict=True)]
     hi = [min(b[1], t[1] - lead) for b, t in zip(band, table_in, strict=True)]
 

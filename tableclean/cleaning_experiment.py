@@ -208,7 +208,7 @@ def with_distractors(scene: TableScene, seed: int) -> TableScene:
     side = -1.0 if scene.arm == "right" else 1.0  # the other arm's half
     eraser = Distractor(
         "rectangle",
-        (float(rng.uniform(-0.42, -0.22)), side * float(rng.uniform(0.10, 0.20))),
+        (float(rng.uniform(-0.42, -0.25)), side * float(rng.uniform(0.10, 0.20))),
         (0.05, 0.02),
         DISTRACTOR_COLORS[0],
         float(rng.uniform(-math.pi / 2, math.pi / 2)),

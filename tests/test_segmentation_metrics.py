@@ -92,7 +92,7 @@ def test_a_drag_toward_the_corner_reduces_segmented_m2(model: ICubArmModel) -> N
     after = report_metrics(renderer, world)
     assert after.segmented.m2 < before.segmented.m2 - 0.1
     assert after.ground_truth.lentils is not None and after.ground_truth.lentils.n_fallen > 0
-    # Lentils piled against the edge, inside the 4 px (17 mm) the segmentation leaves out, are
+    # Lentils piled against the edge, inside the 3 px (12.5 mm) the segmentation leaves out, are
     # missing from the segmented centroid.
     assert abs(after.m2_error) < 0.015 and after.centroid_error < 0.015
     assert np.isnan(after.m1_error)  # no marker in this scene
