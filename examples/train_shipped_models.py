@@ -44,7 +44,7 @@ FULL = {
         "gmm",
         "wipe",
         659,
-        "--epochs 36 --lr-drop-epochs 8 --batch-size 50 --augment 21 --workers 2 --threads 1",
+        "--epochs 48 --lr-drop-epochs 8 --batch-size 50 --augment 21 --workers 2 --threads 1",
     ),
     "ddmp": ("ddmp", "sweep", 50, f"{DDMP_OPTIONS} --threads 1"),
 }
