@@ -12,7 +12,8 @@ the same kind of demonstrations from a scene:
   hand starts from, the speed profile and the hand's jitter are random.
 - :func:`lentil_drag`: a drag from behind the cluster toward corner o, in one
   stroke or, for a wide cluster (and at random), two side by side joined by a
-  return loop that passes beside the cluster.
+  return loop that passes beside the cluster. Lentils already in the corner are
+  left there: a later drag goes for the others.
 
 **Timing.** Each path is time-parameterised as a hand moves: the speed follows
 the two-thirds power law of human drawing, v = v0 (kappa_0 / kappa)^(1/3) for
@@ -59,6 +60,10 @@ REACH_MARGIN = 0.003
 #: the hand's execution error (1.5-1.7 cm measured with the scenes' kinematic errors, which G
 #: does not remove from the hand).
 LENTIL_EDGE_MARGIN = 0.015
+#: Lentils this near corner o [m] are in the corner already: a drag gathers the others.
+GATHERED_RADIUS = 0.05
+#: Fewest lentils outside :data:`GATHERED_RADIUS` that a drag goes for; with fewer it drags all.
+MIN_TO_GATHER = 3
 #: Arc-length spacing of the dense path before time sampling [m]: 2 mm, far under a stroke's turn.
 DENSE_SPACING = 0.002
 #: Below this radius of curvature [m] the two-thirds power law slows the hand; 5 cm, a wipe's turn.
@@ -314,15 +319,21 @@ def lentil_drag(
 ) -> TeacherPath:
     """A drag of the scene's lentils toward corner o, in one or two strokes.
 
-    The drag runs from behind the cluster (the sponge's leading edge ``behind`` beyond
-    its rear) through its centroid c toward where the hand stops when it has brought the
-    lentils into corner o (:attr:`TableScene.corner_o`): o moved inside the table by the
-    lentils' lead on the sponge plus :data:`LENTIL_EDGE_MARGIN`. Each stroke ends where
-    it leaves the reach band, or earlier, where the lentils ahead of the sponge come within
-    :data:`LENTIL_EDGE_MARGIN` of the table's edge. A cluster wider than 80 % of the swath,
-    and at random a narrower one, is dragged in two side-by-side strokes a half swath
-    apart; between them the hand loops back beside the cluster, outside its extent, on
-    the side where the loop keeps the lentils on the table (one stroke if neither does).
+    The drag goes for the lentils farther than :data:`GATHERED_RADIUS` from corner o
+    (:attr:`TableScene.corner_o`); those nearer are in the corner already and are left
+    there (all are dragged if fewer than :data:`MIN_TO_GATHER` lie farther). Of those, it
+    takes the ones across 1.5 swaths (what two strokes sweep) that lie farthest from o in
+    sum; any others wait for the next repetition. The drag runs from behind them (the
+    sponge's leading edge ``behind`` beyond their rear) through their centroid c toward
+    where the hand stops when it has brought the lentils into the corner: o moved inside
+    the table by the lentils' lead on the sponge plus :data:`LENTIL_EDGE_MARGIN`. Each
+    stroke ends where it leaves the reach band, or earlier, where the lentils ahead of the
+    middle half of the sponge come within :data:`LENTIL_EDGE_MARGIN` of the table's edge
+    (lentils at the sponge's outer quarters may still fall off a corner). A cluster wider
+    than 80 % of the swath, and at random a narrower one, is dragged in two side-by-side
+    strokes a half swath apart; between them the hand loops back beside the cluster,
+    outside its extent, on the side where the loop keeps the lentils on the table. If
+    neither side has room, one stroke sweeps the swath-wide band that holds the most.
 
     Args:
         scene: a table scene with at least one lentil set.
@@ -341,7 +352,6 @@ def lentil_drag(
     var = config.variability
     centers = np.vstack([s.centers_array() for s in scene.lentil_sets])
     radius = max(s.radius for s in scene.lentil_sets)
-    c = centers.mean(axis=0)
     # The pushed lentils ride a half sponge depth (plus their radius) ahead of the hand: stop
     # with them LENTIL_EDGE_MARGIN inside the table, or they fall off its edge. The hand aims
     # at where it stops when it brings them into corner o: o moved that far inside.
@@ -352,8 +362,24 @@ def lentil_drag(
     o = np.asarray(scene.corner_o, dtype=float)
     inward = np.array([-1.0 if o[0] >= (x0 + x1) / 2 else 1.0, -1.0 if o[1] >= (y0 + y1) / 2 else 1.0])
     aim = o + inward * (m + lead)
-    to_aim = aim - c
-    angle = math.atan2(to_aim[1], to_aim[0]) + rng.normal(0.0, 0.25 * config.direction_spread * var)
+    # Lentils in the corner already are left there; the drag goes for the others, and of
+    # those for the ones its two strokes can sweep (1.5 swaths across), weighted by how far
+    # each lies from o. The rest are left for the next repetition.
+    far_from_o = np.linalg.norm(centers - o, axis=1)
+    far = far_from_o > GATHERED_RADIUS
+    if np.count_nonzero(far) >= MIN_TO_GATHER:
+        centers, far_from_o = centers[far], far_from_o[far]
+    turn = rng.normal(0.0, 0.25 * config.direction_spread * var)
+
+    def heading(c: FloatArray) -> float:
+        return math.atan2(aim[1] - c[1], aim[0] - c[0]) + turn
+
+    c = centers.mean(axis=0)
+    e_u, e_v = _axes(heading(c))
+    swept = _densest_window((centers - c) @ e_v, far_from_o, 1.5 * config.sponge_width)
+    centers, weight = centers[swept], far_from_o[swept]
+    c = centers.mean(axis=0)
+    angle = heading(c)
     e_u, e_v = _axes(angle)
     u, v = (centers - c) @ e_u, (centers - c) @ e_v
     band = reach_band(scene.arm)
@@ -364,9 +390,15 @@ def lentil_drag(
     def at(a: float, b: float) -> FloatArray:
         return c + a * e_u + b * e_v
 
+    v_lo, v_hi = float(v.min()) - radius, float(v.max()) + radius
+    width = config.sponge_width
+
     def lane_end(b: float) -> float:
-        """Where the lane b ends: at the band's edge, or with the lentils ahead at the table's."""
-        end = min(_exit_distance(at(0.0, b), e_u, band), _exit_distance(at(lead, b), e_u, table_in))
+        """Where the lane b ends: at the band's edge, or with the lentils ahead of the sponge's
+        middle half (as far as the cluster reaches across it) at the table's."""
+        across = np.clip([v_lo, b, v_hi], b - width / 4, b + width / 4)
+        ahead = min(_exit_distance(at(lead, s), e_u, table_in) for s in across)
+        end = min(_exit_distance(at(0.0, b), e_u, band), ahead)
         return max(end - shortfall, start + config.sponge_depth / 2)  # at the edge already: a nudge
 
     # The loop back between two strokes moves the sponge sideways and back, so it keeps the
@@ -377,11 +409,13 @@ def lentil_drag(
     def fits(point: FloatArray) -> bool:
         return bool(np.all(point >= lo) and np.all(point <= hi))
 
-    v_lo, v_hi = float(v.min()) - radius, float(v.max()) + radius
-    width = config.sponge_width
     two = (v_hi - v_lo) > 0.8 * width or rng.random() < config.two_stroke_probability * min(var, 1.0)
-    v_mid = 0.5 * (v_lo + v_hi) + rng.normal(0.0, 0.005 * var)
-    waypoints = [at(start, v_mid), at(lane_end(v_mid), v_mid)]
+    nudge = rng.normal(0.0, 0.005 * var)
+    v_mid = 0.5 * (v_lo + v_hi) + nudge
+    # One stroke sweeps the swath-wide band of the cluster that holds the most (all of a narrow one).
+    one = _densest_window(v, weight, width - 2 * radius)
+    v_one = 0.5 * (float(v[one].min()) + float(v[one].max())) + nudge
+    waypoints = [at(start, v_one), at(lane_end(v_one), v_one)]
     if two:
         drawn = 1.0 if rng.random() < 0.5 or var == 0 else -1.0
         for side in (drawn, -drawn):  # the loop goes round the side where it fits on the table
@@ -397,6 +431,15 @@ def lentil_drag(
             two = False  # no room for the loop: one stroke
     points, duration = _time_parameterise(np.array(waypoints), rng, config, band)
     return TeacherPath(points, duration, 2 if two else 1, float(angle))
+
+
+def _densest_window(v: FloatArray, weight: FloatArray, width: float) -> NDArray[np.bool_]:
+    """Mask of the points whose coordinates ``v`` lie in the ``width``-wide window of most ``weight``."""
+    order = np.argsort(v)
+    vs, cum = v[order], np.concatenate([[0.0], np.cumsum(weight[order])])
+    ends = np.searchsorted(vs, vs + width, side="right")
+    best = int(np.argmax(cum[ends] - cum[: len(vs)]))
+    return (v >= vs[best]) & (v <= vs[best] + width)
 
 
 def _exit_distance(origin: FloatArray, direction: FloatArray, band: tuple[Range, Range]) -> float:

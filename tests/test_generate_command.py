@@ -11,6 +11,7 @@ import pytest
 
 from tableclean.cli import main
 from tableclean.learning.demo_dataset import DemoDataset, SweepDemo, WipeDemo
+from tableclean.sim.wipe_demos import GENERATOR_VERSION
 
 
 def test_generate_wipe_writes_a_checked_set_with_both_tasks_and_a_split(
@@ -58,7 +59,8 @@ def test_generate_with_followups_a_habitual_teacher_and_table_only_images_record
     options = ["--followups", "1", "--reverse-probability", "0", "--table-only"]
     assert main([*args, *options, "--no-progress"]) == 0
     with DemoDataset(out, WipeDemo) as dataset:
-        assert dataset.settings["followup_fraction"] == 1.0 and dataset.settings["generator_version"] == 3
+        assert dataset.settings["followup_fraction"] == 1.0
+        assert dataset.settings["generator_version"] == GENERATOR_VERSION
         assert dataset.settings["teacher"]["reverse_probability"] == 0.0 and dataset.settings["table_only"]
     capsys.readouterr()
     # resuming with other settings is refused: the set would mix two kinds of demos

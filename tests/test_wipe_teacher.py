@@ -2,13 +2,17 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
 from tableclean.errors import SimulationError
 from tableclean.sim import TableWorld, random_lentil_scene, random_marker_scene, world_metrics
 from tableclean.sim.cleaning_physics import SpongePath
+from tableclean.sim.scene import LentilSet, TableScene
 from tableclean.sim.wipe_teacher import (
+    GATHERED_RADIUS,
     TEACHER_POINTS,
     TeacherConfig,
     demonstrate,
@@ -137,6 +141,47 @@ def test_a_one_pass_lentil_drag_moves_the_cluster_toward_corner_o() -> None:
         assert after.m2 < before.m2 - 0.03, f"seed {seed}: m2 {before.m2:.3f} -> {after.m2:.3f} m"
         # it stops before the lentils ahead of the sponge fall off (but for a few, spread sideways)
         assert after.n_fallen <= 0.1 * (after.n_on_table + after.n_fallen)
+
+
+def _with_lentils(scene: TableScene, centers: np.ndarray) -> TableScene:
+    lentils = scene.lentil_sets[0]
+    return replace(scene, dirt=(LentilSet(tuple(map(tuple, centers)), lentils.radius, lentils.color),))
+
+
+def _swept(path: np.ndarray, points: np.ndarray, half_width: float) -> np.ndarray:
+    """Which points lie within ``half_width`` of the path's polyline."""
+    a, ab = path[:-1], np.diff(path, axis=0)
+    rel = points[:, None, :] - a[None]
+    t = np.clip(np.sum(rel * ab, axis=2) / np.maximum(np.sum(ab**2, axis=1), 1e-12), 0.0, 1.0)
+    gap = rel - t[:, :, None] * ab[None]
+    return np.min(np.linalg.norm(gap, axis=2), axis=1) < half_width
+
+
+def test_a_follow_up_drag_leaves_the_corner_pile_and_sweeps_the_heavier_of_two_far_groups() -> None:
+    """Lentils within GATHERED_RADIUS of o stay; of two far groups 13 cm apart across the drag
+    (wider than its two strokes), it sweeps the one farther from o, and brings the centroid in."""
+    scene = random_lentil_scene(0)
+    o = np.asarray(scene.corner_o)
+    inward = np.array([-1.0, -1.0 if scene.arm == "right" else 1.0])
+    rng = np.random.default_rng(0)
+    pile = o + inward * 0.025 + rng.normal(0.0, 0.004, (40, 2))
+    near = o + inward * np.array([0.22, 0.03]) + rng.normal(0.0, 0.006, (15, 2))
+    far = o + inward * np.array([0.20, 0.20]) + rng.normal(0.0, 0.006, (15, 2))
+    assert np.all(np.linalg.norm(pile - o, axis=1) < GATHERED_RADIUS)
+    dragged = _with_lentils(scene, np.vstack([pile, near, far]))
+    path = lentil_drag(dragged, np.random.default_rng(0), TeacherConfig(variability=0.0)).points
+    half = TeacherConfig().sponge_width / 2
+    assert _swept(path, far, half).mean() > 0.9  # the heavier group, farther from o
+    assert _swept(path, near, half).mean() < 0.2  # the other is left for the next repetition
+    # the drag starts behind the far group, not at the pile, and ends by the corner
+    assert np.linalg.norm(path[0] - o) > np.linalg.norm(far.mean(axis=0) - o)
+    assert np.linalg.norm(path[-1] - o) < 0.08
+    world = TableWorld.from_scene(dragged)
+    before = world_metrics(world).lentils
+    world.wipe(SpongePath(path, np.full(TEACHER_POINTS, 6.0)))
+    after = world_metrics(world).lentils
+    assert before is not None and after is not None
+    assert after.m2 < before.m2 - 0.02, f"m2 {before.m2:.3f} -> {after.m2:.3f} m"
 
 
 def test_teachers_refuse_scenes_without_their_dirt_and_bad_configs() -> None:
