@@ -59,7 +59,10 @@ QUICK = {
 #: single demo 8 %). Half the wipes are follow-ups: the table after an earlier, imperfect pass
 #: (``sim.wipe_demos``), so the planner learns the repetitions after the first. The images are
 #: table-only, as ``tableclean clean`` shows them to the planner.
-GENERATE_OPTIONS = {"gmm_small": "--reverse-probability 0 --followups 0.5 --table-only", "ddmp": ""}
+GENERATE_OPTIONS = {
+    "gmm_small": "--reverse-probability 0 --lentil-strokes 1 --followups 0.5 --table-only",
+    "ddmp": "",
+}
 #: Object images for the D-DMP's stage 1: (count, scene seed); the scenes differ from the sets'.
 OBJECTS = (16, 10_000)
 #: The fresh validation sets: (demos, seed), generated with the model's options again by the test.

@@ -104,6 +104,10 @@ class TeacherConfig:
         behind_spread: the random extra at variability 1 [m].
         two_stroke_probability: chance, at variability 1, that a narrow lentil cluster is
             dragged in two strokes (a cluster wider than the swath always is).
+        lentil_strokes: most strokes in one lentil drag: 2, or 1 for a teacher with a habit
+            who always drags in one stroke, the swath of the cluster that holds the most (a
+            planner that regresses to the demos' mean can follow it; one of one-stroke and
+            two-stroke drags at random averages into neither).
     """
 
     variability: float = 1.0
@@ -123,6 +127,7 @@ class TeacherConfig:
     behind: float = 0.015
     behind_spread: float = 0.02
     two_stroke_probability: float = 0.3
+    lentil_strokes: int = 2
 
     def __post_init__(self) -> None:
         positive = ("sponge_width", "sponge_depth", "corner_radius", "jitter_smoothing")
@@ -155,6 +160,8 @@ class TeacherConfig:
             )
         if not 0 <= self.extra_strokes <= 10:
             raise SimulationError(f"TeacherConfig.extra_strokes must be in [0, 10], got {self.extra_strokes}")
+        if self.lentil_strokes not in (1, 2):
+            raise SimulationError(f"TeacherConfig.lentil_strokes must be 1 or 2, got {self.lentil_strokes!r}")
         for name in ("reverse_probability", "two_stroke_probability"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise SimulationError(f"TeacherConfig.{name} must be in [0, 1], got {getattr(self, name)}")
@@ -410,6 +417,7 @@ def lentil_drag(
         return bool(np.all(point >= lo) and np.all(point <= hi))
 
     two = (v_hi - v_lo) > 0.8 * width or rng.random() < config.two_stroke_probability * min(var, 1.0)
+    two = two and config.lentil_strokes == 2
     nudge = rng.normal(0.0, 0.005 * var)
     v_mid = 0.5 * (v_lo + v_hi) + nudge
     # One stroke sweeps the swath-wide band of the cluster that holds the most (all of a narrow one).

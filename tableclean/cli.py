@@ -292,7 +292,9 @@ def _generate(args: argparse.Namespace) -> int:
                 task=args.task,
                 arm=args.arm,
                 table_height=args.table_height,
-                teacher=TeacherConfig(reverse_probability=args.reverse_probability),
+                teacher=TeacherConfig(
+                    reverse_probability=args.reverse_probability, lentil_strokes=args.lentil_strokes
+                ),
                 followup_fraction=args.followups,
                 table_only=args.table_only,
             )
@@ -590,6 +592,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="the wipe teacher's chance of starting a wipe from the other end, and of stepping toward "
         "the other side (default 0.5: no habit; 0: a teacher with a habit, whose demos a planner "
         "that regresses to their mean can follow)",
+    )
+    gen.add_argument(
+        "--lentil-strokes",
+        type=int,
+        choices=(1, 2),
+        default=TeacherConfig().lentil_strokes,
+        help="most strokes in one lentil drag (default 2: a wide cluster, and at random a narrow one, "
+        "in two side by side; 1: a teacher with a habit who always drags in one stroke)",
     )
     gen.add_argument(
         "--table-only",

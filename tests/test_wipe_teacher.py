@@ -143,6 +143,26 @@ def test_a_one_pass_lentil_drag_moves_the_cluster_toward_corner_o() -> None:
         assert after.n_fallen <= 0.1 * (after.n_on_table + after.n_fallen)
 
 
+def test_a_teacher_with_a_lentil_habit_drags_in_one_stroke_that_still_gathers() -> None:
+    """``lentil_strokes=1``: never two strokes, also where the default teacher uses two."""
+    habit = TeacherConfig(lentil_strokes=1)
+    default_two = 0
+    for seed in range(12):
+        scene = random_lentil_scene(seed)
+        default_two += lentil_drag(scene, np.random.default_rng(seed)).strokes == 2
+        path = lentil_drag(scene, np.random.default_rng(seed), habit)
+        assert path.strokes == 1
+        world = TableWorld.from_scene(scene)
+        before = world_metrics(world).lentils
+        world.wipe(SpongePath(path.points, np.full(TEACHER_POINTS, 6.0)))
+        after = world_metrics(world).lentils
+        assert before is not None and after is not None
+        assert after.m2 < before.m2 - 0.02, f"seed {seed}: m2 {before.m2:.3f} -> {after.m2:.3f} m"
+    assert default_two >= 3  # the scenes hold drags the default teacher makes in two strokes
+    with pytest.raises(SimulationError, match="lentil_strokes"):
+        TeacherConfig(lentil_strokes=3)
+
+
 def _with_lentils(scene: TableScene, centers: np.ndarray) -> TableScene:
     lentils = scene.lentil_sets[0]
     return replace(scene, dirt=(LentilSet(tuple(map(tuple, centers)), lentils.radius, lentils.color),))
