@@ -59,8 +59,10 @@ def test_shipped_models_are_small_and_carry_their_settings() -> None:
     gmm = _record("gmm_small")
     settings = gmm["dataset"]["settings"]  # a teacher with a habit, half the wipes follow-ups
     assert settings["teacher"]["reverse_probability"] == 0.0 and settings["followup_fraction"] == 0.5
+    assert settings["teacher"]["lentil_strokes"] == 1  # and a lentil habit: one stroke
     assert settings["table_only"]  # images as `clean` shows them to the planner
-    assert gmm["validation"]["generate_options"] == "--reverse-probability 0 --followups 0.5 --table-only"
+    options = "--reverse-probability 0 --lentil-strokes 1 --followups 0.5 --table-only"
+    assert gmm["validation"]["generate_options"] == options
     assert gmm["train_config"]["lr_drop_epochs"] > 0
     ddmp = _record("ddmp")["train_config"]
     assert ddmp["stage1_patches"] is not None  # stage 1 on inserted objects (paper 2 Fig. 5b)
