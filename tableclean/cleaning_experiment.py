@@ -83,6 +83,10 @@ PAPER1_RESULTS = {"marker": (20.0, 15.0), "lentils": (0.115, 0.05)}
 TARGETS = {"marker": 10.0, "lentils": 0.06}
 #: Offset of the scene seeds from the experiment seed, so they differ from the data sets' seeds.
 SCENE_SEED_OFFSET = 50_000
+#: The teacher drawn beside the planner in Figs. 8 and 10: the shipped model's, with a habit (it
+#: always starts a wipe at the same end and drags lentils in one stroke; ``GENERATE_OPTIONS`` of
+#: ``examples/train_shipped_models.py``).
+OVERLAY_TEACHER = TeacherConfig(reverse_probability=0.0, lentil_strokes=1)
 #: Half the sponge's depth [m]: how far beyond the hand the lentils it pushes lie (sponge 6 x 4 cm).
 SPONGE_HALF_DEPTH = TeacherConfig().sponge_depth / 2
 
@@ -447,7 +451,8 @@ def _teacher_overlay(experiment: Experiment) -> ImageU8:
 
     first = experiment.run.repetitions[0]
     image = path_overlay(first).copy()
-    teacher = demonstrate(experiment.run.scene, np.random.default_rng(experiment.scene_seed)).points
+    rng = np.random.default_rng(experiment.scene_seed)
+    teacher = demonstrate(experiment.run.scene, rng, OVERLAY_TEACHER).points
     pixels = np.asarray(VIRTUAL_FRAME.table_to_pixels(teacher), dtype=float) * 2
     points = np.round(pixels * 4).astype(np.int32).reshape(-1, 1, 2)
     cv2.polylines(image, [points], False, (240, 140, 20), 2, cv2.LINE_AA, shift=2)
@@ -458,8 +463,8 @@ def plot_top4(results: Paper1Results, task: str, path: Path) -> Path:
     """The 4 best learned experiments against the teacher's demonstration (paper 1 Figs. 8, 10).
 
     Each panel: the first virtual image, the planned path (blue), the executed one (green)
-    and a teacher's demonstration of the same scene (orange); below, the image after the
-    last repetition.
+    and a demonstration of the same scene by the shipped model's teacher (orange,
+    :data:`OVERLAY_TEACHER`); below, the image after the last repetition.
     """
     plt = _pyplot()
     best = sorted(results.select(task), key=lambda e: e.final)[:4]
@@ -478,7 +483,7 @@ def plot_top4(results: Paper1Results, task: str, path: Path) -> Path:
             ax.set_axis_off()
     fig.suptitle(
         f"paper 1 {'Fig. 8' if task == 'marker' else 'Fig. 10'}: best 4 {task} experiments; "
-        "blue planned, green executed, orange teacher"
+        "blue planned, green executed, orange the shipped model's teacher"
     )
     fig.tight_layout()
     return _save_figure(fig, path)
