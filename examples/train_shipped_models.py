@@ -56,7 +56,10 @@ QUICK = {
 #: at the same end and steps to the same side. The default teacher picks both at random, and the
 #: GMR path, a conditional mean, averages the four orders into a short stroke at the stain's centre
 #: (one pass of the mean of 40 default demos leaves 33 % of the marker, of habitual ones 11 %, of a
-#: single demo 8 %). Half the wipes are follow-ups: the table after an earlier, imperfect pass
+#: single demo 8 %). Its lentil teacher always drags in one stroke: the default one drags 55 % of
+#: random clusters in two (the wide ones, and narrow ones at random), and GMR's mean of one- and
+#: two-stroke drags stops short of the corner. Half the wipes are follow-ups: the table after an
+#: earlier, imperfect pass
 #: (``sim.wipe_demos``), so the planner learns the repetitions after the first. The images are
 #: table-only, as ``tableclean clean`` shows them to the planner.
 GENERATE_OPTIONS = {

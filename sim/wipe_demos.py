@@ -96,8 +96,8 @@ GENERATOR = "tableclean.sim.wipe_demos"
 #: 2: follow-up demos (``followup_fraction``, ``followup_offset``) and table-only images
 #: (``table_only``); with neither a set holds the same demos as version 1. 3: the table's near
 #: edge at the reach band's (x -0.20 m), and lentil drags that stop before the lentils fall off.
-#: 4: lentil drags leave the lentils already in corner o and sweep the swath that holds most of
-#: the rest (follow-up demos change; a first drag of a compact cluster does not).
+#: 4: lentil drags leave the lentils already in corner o, sweep the swath that holds most of the
+#: rest, and stop when the lentils ahead of the sponge's middle half reach the table's margin.
 GENERATOR_VERSION = 4
 #: What ``task`` may be: one of paper 1's two tasks, or ``"wipe"`` for both (even indices
 #: marker, odd indices lentils, so any prefix of a set is balanced).
