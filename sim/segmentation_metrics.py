@@ -53,6 +53,9 @@ TABLE_INSET_PX = 3.0
 #: Band along the edge of the robot camera's view that the segmentation ignores [virtual px]:
 #: the warp's bilinear taps mix the black fill into the first pixel; 2 px leave a margin.
 VIEW_EDGE_PX = 2
+#: Fewest segmented pixels taken as dirt: fewer are speckle, and the table is taken as clean
+#: (the scripted baseline and the closed loop's ``repeat_when_clean`` rule).
+MIN_DIRT_PIXELS = 3
 
 
 class SegmentedMetrics(NamedTuple):

@@ -49,6 +49,7 @@ from tableclean.cleaning_pipeline import (
     CleaningPipeline,
     CleaningRun,
     PathPlanner,
+    add_replan_argument,
     calibrate_scene,
     load_planner_of_kind,
     path_overlay,
@@ -116,6 +117,8 @@ class Paper1Config:
             ``SCENE_SEED_OFFSET + seed * 1000 + 100 * j + k``.
         baseline: also run the segment-then-script baseline.
         distractors: also run the Fig. 11 distractor test.
+        repeat_when_clean: the loops repeat the previous path on a table that looks clean
+            (:attr:`~tableclean.cleaning_pipeline.CleanConfig.repeat_when_clean`).
     """
 
     scenes_per_height: int = 5
@@ -127,6 +130,7 @@ class Paper1Config:
     seed: int = 0
     baseline: bool = True
     distractors: bool = True
+    repeat_when_clean: bool = True
 
     def __post_init__(self) -> None:
         for name in ("scenes_per_height", "repetitions"):
@@ -335,7 +339,11 @@ def run_paper1(
         progress: show a tqdm bar.
     """
     start = time.perf_counter()
-    clean = CleanConfig(repetitions=config.repetitions, planner_arm=config.planner_arm)
+    clean = CleanConfig(
+        repetitions=config.repetitions,
+        planner_arm=config.planner_arm,
+        repeat_when_clean=config.repeat_when_clean,
+    )
     robot = ICubArmModel(config.arm)
     planners = PLANNERS if config.baseline else PLANNERS[:1]
     conditions = CONDITIONS if config.distractors else CONDITIONS[:1]
@@ -642,6 +650,7 @@ def add_experiment_paper1_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=0, help="experiment seed (default 0)")
     parser.add_argument("--no-baseline", action="store_true", help="skip the segment-then-script baseline")
     parser.add_argument("--no-distractors", action="store_true", help="skip the Fig. 11 distractor test")
+    add_replan_argument(parser)
     parser.add_argument("--quick", action="store_true", help="1 scene per task at -0.10 m, 2 repetitions")
     parser.add_argument("--out", default="out/experiment_paper1", help="output folder")
     parser.add_argument("--json", action="store_true", help="print the statistics as JSON")
@@ -663,6 +672,7 @@ def paper1_config_from_args(args: argparse.Namespace) -> Paper1Config:
         seed=args.seed,
         baseline=not args.no_baseline,
         distractors=not args.no_distractors,
+        repeat_when_clean=not args.replan_when_clean,
     )
 
 

@@ -28,6 +28,14 @@ left by repetition r - 1:
    wall time of the repetition. The image after repetition r is the image repetition r + 1
    plans from.
 
+A table that looks clean is wiped again the same way (``CleanConfig.repeat_when_clean``):
+when the segmentation sees no dirt (fewer than
+:data:`~tableclean.sim.segmentation_metrics.MIN_DIRT_PIXELS` pixels) in the image a
+repetition plans from, the loop repeats the previous repetition's path instead of asking
+the planner. The planner never saw a clean table (the teacher does
+not demonstrate on one), and the ink the camera no longer sees lies under the last wipe,
+which left it. The scripted baseline does the same by itself.
+
 The execution is kinematic: the tracker's joint trajectory, played back exactly, with the
 spring-model force. The torque-level force QP in the 1 kHz contact simulation
 (:func:`~tableclean.control.simulate_wipe`) takes far longer than the 1 s per repetition
@@ -77,7 +85,12 @@ from tableclean.sim.scene_rendering import (
     scene_kinematic_errors,
     table_mask_virtual,
 )
-from tableclean.sim.segmentation_metrics import SegmentationMetrics, compare_with_ground_truth
+from tableclean.sim.segmentation_metrics import (
+    MIN_DIRT_PIXELS,
+    SegmentationMetrics,
+    SegmentedMetrics,
+    compare_with_ground_truth,
+)
 from tableclean.sim.wipe_demos import robot_errors_of
 from tableclean.vision.atomic_files import write_text_atomic
 from tableclean.vision.table_calibration import TableCalibration
@@ -181,6 +194,11 @@ class CleanConfig:
             --table-only``). It also hides whatever lies off the table (paper 1 Fig. 11's red
             patch) from the planner. The scripted baseline segments the table itself and is
             not affected.
+        repeat_when_clean: when the segmentation sees no dirt in the image a repetition plans
+            from, repeat the previous path instead of planning (see the module docstring).
+            On the 15 marker scenes of ``experiment paper1`` with the shipped GMM, 6 looked
+            clean after the first or second repetition while 2.6-10.7 % of the ink was left,
+            faint, under that wipe; the planner then wiped elsewhere. False always plans.
     """
 
     repetitions: int = 5
@@ -192,6 +210,7 @@ class CleanConfig:
     calibration_seed: int = 0
     planner_arm: str = "right"
     table_only: bool = True
+    repeat_when_clean: bool = True
 
     def eye_for(self, arm: str) -> str:
         """The camera used with ``arm``: :attr:`eye`, or if None the planner's right eye mirrored
@@ -249,6 +268,8 @@ class Repetition(NamedTuple):
         execution_error_max: largest distance of the true sponge path from the model's over
             the wipe [m]: the robot's kinematic error, which G does not remove from the hand.
         n_clipped: planned points moved into the reach band by the tracker.
+        repeated: the path is the previous repetition's, because the table looked clean
+            (``CleanConfig.repeat_when_clean``).
         duration: the wipe's duration, planned from its length [s].
         seconds: wall time of the repetition: render, warp, plan, track, physics, measure [s].
         planned: (200, 2) the planned path (x, y) [m] in frame O.
@@ -271,6 +292,7 @@ class Repetition(NamedTuple):
     tracking_error_max: float
     execution_error_max: float
     n_clipped: int
+    repeated: bool
     duration: float
     seconds: float
     planned: FloatArray
@@ -299,6 +321,7 @@ class Repetition(NamedTuple):
             "tracking_error_max_mm": value(1e3 * self.tracking_error_max, 2),
             "execution_error_max_mm": value(1e3 * self.execution_error_max, 2),
             "clipped_points": self.n_clipped,
+            "repeated_path": self.repeated,
             "duration_s": value(self.duration, 2),
             "seconds": value(self.seconds, 3),
         }
@@ -538,6 +561,8 @@ class CleaningPipeline:
         self.world = TableWorld.from_scene(self.scene)
         self.image = self._observe()
         self._count = 0
+        self._previous: FloatArray | None = None  # the last repetition's planned path
+        self._seen: SegmentedMetrics | None = None  # the segmentation of self.image, once measured
 
     def _observe(self) -> ImageU8:
         """The warped robot image of the world now, at the home posture."""
@@ -560,6 +585,14 @@ class CleaningPipeline:
         planned = np.asarray(self.planner.plan(seen).trajectory, dtype=float)
         return planned * np.array([1.0, -1.0]) if mirrored else planned
 
+    def looks_clean(self) -> bool:
+        """Whether the segmentation sees no dirt (of the scene's task) in the current image."""
+        if self._seen is None:
+            self._seen = self.metrics.measure(self.image)
+        seen = self._seen
+        points = seen.marker_points if self.task == "marker" else seen.lentil_points
+        return len(points) < MIN_DIRT_PIXELS
+
     def repetition(self) -> Repetition:
         """Run the next repetition on the current world (see the module docstring).
 
@@ -569,7 +602,8 @@ class CleaningPipeline:
         """
         start = time.perf_counter()
         image = self.image
-        planned = self.plan(image)
+        repeated = self._previous is not None and self.config.repeat_when_clean and self.looks_clean()
+        planned = self._previous if repeated and self._previous is not None else self.plan(image)
         duration = self._duration(planned)
         height = check_table_height(model_table_height(self.calibration, planned))
         with warnings.catch_warnings():
@@ -582,7 +616,9 @@ class CleaningPipeline:
         force = self.contact.normal_force(self.table_height, true_tool[:, 2])  # the true table
         self.world.wipe(SpongePath(true_tool[:, :2], force))
         self.image = self._observe()
-        compared = compare_with_ground_truth(self.metrics.measure(self.image), self.world)
+        self._previous = planned
+        self._seen = self.metrics.measure(self.image)
+        compared = compare_with_ground_truth(self._seen, self.world)
         weighted = world_metrics(self.world)
         self._count += 1
         touching = force[force > 0]
@@ -607,6 +643,7 @@ class CleaningPipeline:
                 np.max(np.linalg.norm(true_tool - tracked.tool_positions[wipe], axis=1))
             ),
             n_clipped=tracked.clip.n_clipped,
+            repeated=repeated,
             duration=duration,
             seconds=time.perf_counter() - start,
             planned=planned,
@@ -626,7 +663,7 @@ class CleaningPipeline:
             on_repetition: called with each repetition's result as soon as it is done.
         """
         self.reset()
-        first = self.metrics.measure(self.image)
+        first = self._seen = self.metrics.measure(self.image)
         initial = world_metrics(self.world)
         reps = []
         for _ in range(self.config.repetitions):
@@ -756,7 +793,18 @@ def add_clean_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--out", help="folder for the figures, the results JSON and the calibration")
     parser.add_argument("--json", action="store_true", help="print machine-readable JSON")
+    add_replan_argument(parser)
     add_viewer_arguments(parser)
+
+
+def add_replan_argument(parser: argparse.ArgumentParser) -> None:
+    """Add ``--replan-when-clean`` (``CleanConfig.repeat_when_clean`` off) to ``parser``."""
+    parser.add_argument(
+        "--replan-when-clean",
+        action="store_true",
+        help="ask the planner even when the table looks clean (default: a table the segmentation "
+        "sees as clean is wiped again along the previous path, where the faint ink it left lies)",
+    )
 
 
 def add_viewer_arguments(parser: argparse.ArgumentParser) -> None:
@@ -786,9 +834,10 @@ def _format_repetition(rep: Repetition, task: str) -> str:
         else f"force {rep.force_min:4.1f}-{rep.force_max:4.1f} N ({100 * rep.in_contact:.0f} % in contact)"
     )
     clipped = f", {rep.n_clipped} points clipped into reach" if rep.n_clipped else ""
+    repeated = ", the last path again (the table looked clean)" if rep.repeated else ""
     return (
         f"rep {rep.number}: {metric} | {force} | tracking error {1e3 * rep.tracking_error_mean:.2f} mm mean, "
-        f"{1e3 * rep.tracking_error_max:.2f} mm max | {rep.seconds:.2f} s{clipped}"
+        f"{1e3 * rep.tracking_error_max:.2f} mm max | {rep.seconds:.2f} s{clipped}{repeated}"
     )
 
 
@@ -809,7 +858,7 @@ def run_clean(args: argparse.Namespace) -> int:
         )
     check_table_height(scene.table.height)
     planner = load_gmm_planner(args.checkpoint)
-    config = CleanConfig(repetitions=args.reps)
+    config = CleanConfig(repetitions=args.reps, repeat_when_clean=not args.replan_when_clean)
     eye = config.eye_for(scene.arm)
     calibration = load_calibration(args.calibration, scene, eye) if args.calibration else None
     pipeline = CleaningPipeline(scene, planner, calibration, config, robot=args.robot, arm=args.arm)

@@ -26,7 +26,7 @@ from numpy.typing import NDArray
 
 from tableclean.errors import SimulationError
 from tableclean.sim.scene import LentilSet, MarkerStroke, TableScene
-from tableclean.sim.segmentation_metrics import SegmentationMetrics
+from tableclean.sim.segmentation_metrics import MIN_DIRT_PIXELS, SegmentationMetrics
 from tableclean.sim.wipe_teacher import TeacherConfig, demonstrate
 from tableclean.vision.virtual_camera import VIRTUAL_FRAME
 
@@ -37,8 +37,6 @@ ImageU8 = NDArray[np.uint8]
 PIXEL_WIDTH = 1.0 / VIRTUAL_FRAME.pixels_per_metre
 #: Radius given to the segmented lentil pixels [m]: a typical lentil (3-4 mm).
 LENTIL_RADIUS = 0.0035
-#: Fewest segmented pixels taken as dirt: fewer are speckle, and the table is taken as clean.
-MIN_DIRT_PIXELS = 3
 
 
 class ScriptedBaseline:

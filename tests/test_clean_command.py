@@ -29,6 +29,7 @@ REPETITION_FIELDS = {
     "tracking_error_max_mm",
     "execution_error_max_mm",
     "clipped_points",
+    "repeated_path",
     "duration_s",
     "seconds",
 }

@@ -206,3 +206,38 @@ def test_eye_for_mirrors_the_planner_eye_unless_one_is_given() -> None:
     assert CleanConfig(eye="right").eye_for("left") == "right"
     with pytest.raises(UnknownArmError, match="planner_arm"):
         CleanConfig(planner_arm="middle")
+
+
+class _FirstPathThenAnother:
+    """A path planner that gives the teacher's wipe of the scene first, then a path beside it."""
+
+    name = "first path, then another"
+
+    def __init__(self, first: np.ndarray, later: np.ndarray) -> None:
+        self.first, self.later, self.calls = first, later, 0
+
+    def plan_path(self, image: np.ndarray) -> np.ndarray:
+        self.calls += 1
+        return self.first if self.calls == 1 else self.later
+
+
+@pytest.mark.parametrize("repeat", [True, False])
+def test_a_table_that_looks_clean_is_wiped_again_along_the_last_path(repeat: bool) -> None:
+    from tableclean.sim.wipe_teacher import TeacherConfig, demonstrate
+
+    scene = random_table_scene(5, "marker", "right", -0.10)
+    first = np.asarray(demonstrate(scene, np.random.default_rng(0), TeacherConfig(variability=0.0)).points)
+    planner = _FirstPathThenAnother(first, first + np.array([0.0, 0.08]))  # 8 cm beside the stain
+    pipeline = CleaningPipeline(scene, planner, config=CleanConfig(3, repeat_when_clean=repeat))
+    reps = pipeline.run().repetitions
+    # one pass leaves faint ink the segmentation no longer sees, under the wipe that left it
+    assert reps[0].m1_segmented == 0.0 and reps[0].m1_true > 2.0
+    assert [r.repeated for r in reps] == [False, repeat, repeat]
+    if repeat:
+        assert planner.calls == 1
+        np.testing.assert_array_equal(reps[2].planned, first)
+        assert reps[2].m1_true < 0.1 * reps[0].m1_true
+    else:
+        assert planner.calls == 3
+        assert reps[2].m1_true > 0.9 * reps[0].m1_true  # the planner's other path misses it
+    assert pipeline.looks_clean()
