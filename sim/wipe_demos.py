@@ -52,6 +52,7 @@ file with the same settings and seed.
 
 from __future__ import annotations
 
+import copy
 import math
 import multiprocessing
 import signal
@@ -115,6 +116,8 @@ VISIBLE_INK = 0.3
 #: Fewest visible 2 x 2 mm ink blocks, or lentils on the table, for a follow-up demo.
 FOLLOWUP_MIN_INK_BLOCKS = 10
 FOLLOWUP_MIN_LENTILS = 10
+#: Most earlier passes of a follow-up demo (``followup_passes``): paper 1's loop runs 5 repetitions.
+MAX_EARLIER_PASSES = 4
 #: The data-set seed and the demo index are mixed by numpy's SeedSequence into a 63-bit seed.
 _SEED_BITS = 63
 
@@ -140,6 +143,9 @@ class WipeDemoSettings:
         followup_fraction: share of the demos that are follow-ups (see the module docstring);
             0, the default, gives fresh tables only, as paper 1 recorded.
         followup_offset: standard deviation of the earlier pass's offset, per axis [m].
+        followup_passes: most earlier passes before a follow-up demo; each follow-up draws
+            1 to this many, so the images show the tables of later repetitions too (1, the
+            default, gives the same demos as before this setting).
         table_only: store the virtual images as a table-only planner sees them
             (``CleanConfig.table_only``): the pixels whose centre is off the table black. The
             raw camera images are stored whole.
@@ -157,6 +163,7 @@ class WipeDemoSettings:
     teacher: TeacherConfig = field(default_factory=TeacherConfig)
     followup_fraction: float = 0.0
     followup_offset: float = 0.03
+    followup_passes: int = 1
     table_only: bool = False
 
     def __post_init__(self) -> None:
@@ -183,6 +190,11 @@ class WipeDemoSettings:
             raise GenerationError(f"followup_fraction must be in [0, 1]; got {self.followup_fraction!r}")
         if not (math.isfinite(self.followup_offset) and 0.0 <= self.followup_offset <= 0.1):
             raise GenerationError(f"followup_offset must be in [0, 0.1] m; got {self.followup_offset!r}")
+        if not (isinstance(self.followup_passes, int) and 1 <= self.followup_passes <= MAX_EARLIER_PASSES):
+            raise GenerationError(
+                f"followup_passes must be an integer in [1, {MAX_EARLIER_PASSES}]; "
+                f"got {self.followup_passes!r}"
+            )
         if not isinstance(self.teacher, TeacherConfig):
             raise GenerationError(f"teacher must be a TeacherConfig; got {type(self.teacher).__name__}")
 
@@ -374,22 +386,34 @@ class WipeDemoMaker:
     def earlier_pass(
         self, scene: TableScene, rng: np.random.Generator
     ) -> tuple[TableWorld, TableScene] | None:
-        """The table after an imperfect earlier pass, and the scene of what it left.
+        """The table after imperfect earlier passes, and the scene of what they left.
 
-        The pass is the teacher's path for ``scene`` moved by a normal offset of
-        ``followup_offset`` per axis, wiped at :data:`EARLIER_PASS_FORCE`.
+        Each pass is the teacher's path for the dirt left (:func:`remaining_dirt`) moved by
+        a normal offset of ``followup_offset`` per axis, wiped at :data:`EARLIER_PASS_FORCE`.
+        There is one pass, or with ``followup_passes`` = n > 1 a number drawn from 1 to n;
+        the passes stop early when one leaves too little.
 
         Returns:
-            (the cleaning world after the pass, the scene of the dirt left), or None when
-            fewer than :data:`FOLLOWUP_MIN_INK_BLOCKS` blocks of visible ink or
-            :data:`FOLLOWUP_MIN_LENTILS` lentils are left.
+            (the cleaning world after the passes, the scene of the dirt left), or None when
+            the first pass leaves fewer than :data:`FOLLOWUP_MIN_INK_BLOCKS` blocks of
+            visible ink or :data:`FOLLOWUP_MIN_LENTILS` lentils.
         """
-        path = demonstrate(scene, rng, self.settings.teacher).points
-        path = path + rng.normal(0.0, self.settings.followup_offset, 2)
+        passes = self.settings.followup_passes
+        count = 1 if passes == 1 else int(rng.integers(1, passes + 1))
         world = TableWorld.from_scene(scene)
-        world.wipe(SpongePath(path, np.full(len(path), EARLIER_PASS_FORCE)))
-        left = remaining_dirt(world)
-        return None if left is None else (world, left)
+        seen: tuple[TableWorld, TableScene] | None = None
+        dirt = scene
+        for _ in range(count):
+            path = demonstrate(dirt, rng, self.settings.teacher).points
+            path = path + rng.normal(0.0, self.settings.followup_offset, 2)
+            after = copy.deepcopy(world)
+            after.wipe(SpongePath(path, np.full(len(path), EARLIER_PASS_FORCE)))
+            left = remaining_dirt(after)
+            if left is None:
+                break
+            world, dirt = after, left
+            seen = (after, left)
+        return seen
 
     def make(self, index: int, dataset_seed: int) -> WipeDemo:
         """The stored demo of :meth:`record`."""

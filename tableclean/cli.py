@@ -53,6 +53,7 @@ from tableclean.errors import (
 )
 from tableclean.learning.train import add_train_arguments, run_from_args
 from tableclean.robots import ARMS, ICubArmModel, RobotModel, load_robot
+from tableclean.sim.wipe_demos import MAX_EARLIER_PASSES
 from tableclean.sim.wipe_teacher import TeacherConfig
 from tableclean.sweep_experiment import add_experiment_paper2_arguments, run_experiment_paper2
 from tableclean.sweep_pipeline import add_sweep_arguments, run_sweep
@@ -296,6 +297,7 @@ def _generate(args: argparse.Namespace) -> int:
                     reverse_probability=args.reverse_probability, lentil_strokes=args.lentil_strokes
                 ),
                 followup_fraction=args.followups,
+                followup_passes=args.followup_passes,
                 table_only=args.table_only,
             )
             report = generate_wipe_dataset(
@@ -584,6 +586,15 @@ def build_parser() -> argparse.ArgumentParser:
         default=0.0,
         help="share of wipe demos that start from a table an earlier, imperfect pass has partly "
         "cleaned, so the planner learns the repetitions after the first (default 0: fresh tables)",
+    )
+    gen.add_argument(
+        "--followup-passes",
+        type=int,
+        choices=range(1, MAX_EARLIER_PASSES + 1),
+        metavar=f"{{1..{MAX_EARLIER_PASSES}}}",
+        default=1,
+        help="most earlier passes before a follow-up demo, each follow-up drawing 1 to this many, so "
+        "the images show the tables of later repetitions too (default 1)",
     )
     gen.add_argument(
         "--reverse-probability",

@@ -56,10 +56,11 @@ def test_generate_with_followups_a_habitual_teacher_and_table_only_images_record
 ) -> None:
     out = tmp_path / "f.h5"
     args = ["generate", "--task", "wipe-marker", "--count", "2", "--out", str(out), "--workers", "1"]
-    options = ["--followups", "1", "--reverse-probability", "0", "--lentil-strokes", "1", "--table-only"]
+    options = ["--followups", "1", "--followup-passes", "3", "--reverse-probability", "0", "--table-only"]
+    options += ["--lentil-strokes", "1"]
     assert main([*args, *options, "--no-progress"]) == 0
     with DemoDataset(out, WipeDemo) as dataset:
-        assert dataset.settings["followup_fraction"] == 1.0
+        assert dataset.settings["followup_fraction"] == 1.0 and dataset.settings["followup_passes"] == 3
         assert dataset.settings["generator_version"] == GENERATOR_VERSION
         assert dataset.settings["teacher"]["reverse_probability"] == 0.0 and dataset.settings["table_only"]
         assert dataset.settings["teacher"]["lentil_strokes"] == 1
@@ -87,6 +88,7 @@ def test_generate_sweep_writes_a_sweep_set(tmp_path: Path, capsys: pytest.Captur
         ["--seed", "-1"],
         ["--followups", "1.5"],
         ["--followups", "half"],
+        ["--followup-passes", "5"],
         ["--reverse-probability", "-0.1"],
     ],
 )

@@ -193,6 +193,31 @@ def test_follow_up_demos_show_the_remnants_of_an_earlier_pass_and_wipe_them(
     assert m2_changes and min(m2_changes) < -0.01
 
 
+def test_follow_ups_of_several_earlier_passes_show_the_tables_of_later_repetitions(
+    records: list[DemoRecord],
+) -> None:
+    one, several = (
+        WipeDemoMaker(settings, dataset_calibration(settings).G)
+        for settings in (WipeDemoSettings(followup_fraction=1.0), WipeDemoSettings(followup_passes=4))
+    )
+    marker = next(r for r in records if r.demo.task == "wipe-marker").scene
+    lentils = next(r for r in records if r.demo.task == "wipe-lentils").scene
+    ink: dict[int, list[float]] = {1: [], 4: []}
+    m2: dict[int, list[float]] = {1: [], 4: []}
+    for passes, maker in ((1, one), (4, several)):
+        for k in range(8):
+            inked = maker.earlier_pass(marker, np.random.default_rng(k))
+            ink[passes].append(0.0 if inked is None else float(inked[0].ink.ink.sum()))
+            dragged = maker.earlier_pass(lentils, np.random.default_rng(k))
+            assert dragged is not None  # the lentils stay on the table, in corner o or not
+            metrics = world_metrics(dragged[0]).lentils
+            assert metrics is not None
+            m2[passes].append(metrics.m2)
+    # one to four passes (2.5 on average) leave less ink, and lentils nearer o, than one
+    assert np.mean(ink[4]) < 0.7 * np.mean(ink[1])
+    assert np.mean(m2[4]) < np.mean(m2[1]) - 0.01
+
+
 def test_table_only_images_are_black_off_the_table_and_unchanged_on_it(records: list[DemoRecord]) -> None:
     settings = WipeDemoSettings(table_only=True)
     masked_maker = WipeDemoMaker(settings, dataset_calibration(settings).G)
@@ -229,6 +254,9 @@ def test_settings_and_arguments_are_checked_where_they_enter(tmp_path: Path) -> 
         WipeDemoSettings(followup_fraction=1.5)
     with pytest.raises(GenerationError, match="followup_offset"):
         WipeDemoSettings(followup_offset=-0.01)
+    for passes in (0, 5, 1.5):
+        with pytest.raises(GenerationError, match="followup_passes"):
+            WipeDemoSettings(followup_passes=passes)  # type: ignore[arg-type]
     with pytest.raises(GenerationError, match="task"):
         WipeDemoSettings(task="mop")
     with pytest.raises(GenerationError, match="table_height"):
