@@ -551,6 +551,11 @@ def markdown_report(results: Paper1Results) -> str:
         f"(`{results.checkpoint}`); G re-calibrated for the {cfg.arm} arm at each height; "
         f"{cfg.scenes_per_height} scenes per task and height at h_t = "
         f"{', '.join(f'{h:g}' for h in cfg.heights)} m; {cfg.repetitions} repetitions each; seed {cfg.seed}.",
+        (
+            "A table the segmentation sees as clean is wiped again along the last path, by both planners."
+            if cfg.repeat_when_clean
+            else "The planners are asked on every repetition, even when the table looks clean."
+        ),
         "Scores after the last repetition, mean +- std over the experiments. Truth: the simulator "
         "(marker ink-weighted); segmented: the paper's measurement from the virtual image.",
         "",

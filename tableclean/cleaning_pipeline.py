@@ -912,6 +912,7 @@ def run_clean(args: argparse.Namespace) -> int:
         "initial_m2_true_m": None
         if not math.isfinite(run.initial_m2_true)
         else round(run.initial_m2_true, 4),
+        "repeat_when_clean": config.repeat_when_clean,
         "repetitions": [rep.summary() for rep in run.repetitions],
         "mean_seconds_per_repetition": round(float(np.mean([r.seconds for r in reps])), 3),
         "outputs": outputs,

@@ -45,6 +45,7 @@ def test_clean_json_with_the_shipped_model_parses_and_m1_strictly_decreases(
     assert main(argv) == 0  # models/gmm_small.pt
     report = json.loads(capsys.readouterr().out)
     assert report["task"] == "marker" and report["arm"] == "right" and report["table_height_m"] == -0.10
+    assert report["repeat_when_clean"] is True
     reps = report["repetitions"]
     assert [r["repetition"] for r in reps] == [1, 2]
     assert all(set(r) == REPETITION_FIELDS for r in reps)
@@ -65,9 +66,9 @@ def test_clean_json_with_the_shipped_model_parses_and_m1_strictly_decreases(
         "--calibration",
         str(out / "calibration_right.json"),
     ]
-    assert main(argv) == 0
+    assert main([*argv, "--replan-when-clean"]) == 0
     again = json.loads(capsys.readouterr().out)
-    assert again["calibration"] == str(out / "calibration_right.json")
+    assert again["calibration"] == str(out / "calibration_right.json") and not again["repeat_when_clean"]
     assert again["repetitions"][0]["m1_true_pct"] == reps[0]["m1_true_pct"]
 
 

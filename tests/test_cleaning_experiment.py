@@ -48,6 +48,7 @@ def test_quick_run_writes_the_report_figures_and_json(quick_run: tuple[dict, Pat
         assert e["table_height_m"] == -0.10
     report = (out / "report.md").read_text()
     assert "| marker | learned | plain | 1 |" in report and "20.0 +- 15.0 %" in report
+    assert record["config"]["repeat_when_clean"] is True and "wiped again along the last path" in report
 
 
 def test_the_baseline_cleans_and_the_record_holds_its_scores(quick_run: tuple[dict, Path]) -> None:
