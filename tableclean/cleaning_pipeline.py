@@ -32,9 +32,9 @@ A table that looks clean is wiped again the same way (``CleanConfig.repeat_when_
 when the segmentation sees no dirt (fewer than
 :data:`~tableclean.sim.segmentation_metrics.MIN_DIRT_PIXELS` pixels) in the image a
 repetition plans from, the loop repeats the previous repetition's path instead of asking
-the planner. The planner never saw a clean table (the teacher does
-not demonstrate on one), and the ink the camera no longer sees lies under the last wipe,
-which left it. The scripted baseline does the same by itself.
+the planner. The planner never saw a clean table (the teacher does not demonstrate on
+one), and the ink the camera no longer sees lies under the last wipe, which left it. The
+scripted baseline does the same by itself.
 
 The execution is kinematic: the tracker's joint trajectory, played back exactly, with the
 spring-model force. The torque-level force QP in the 1 kHz contact simulation
@@ -196,9 +196,9 @@ class CleanConfig:
             not affected.
         repeat_when_clean: when the segmentation sees no dirt in the image a repetition plans
             from, repeat the previous path instead of planning (see the module docstring).
-            On the 15 marker scenes of ``experiment paper1`` with the shipped GMM, 6 looked
-            clean after the first or second repetition while 2.6-10.7 % of the ink was left,
-            faint, under that wipe; the planner then wiped elsewhere. False always plans.
+            On the marker scenes of ``experiment paper1`` a wipe often leaves faint ink
+            that the segmentation no longer sees; shown what looks like a clean table, the
+            planner wiped elsewhere, and that ink stayed. False always plans.
     """
 
     repetitions: int = 5
@@ -602,8 +602,10 @@ class CleaningPipeline:
         """
         start = time.perf_counter()
         image = self.image
-        repeated = self._previous is not None and self.config.repeat_when_clean and self.looks_clean()
-        planned = self._previous if repeated and self._previous is not None else self.plan(image)
+        if self._previous is not None and self.config.repeat_when_clean and self.looks_clean():
+            planned, repeated = self._previous, True
+        else:
+            planned, repeated = self.plan(image), False
         duration = self._duration(planned)
         height = check_table_height(model_table_height(self.calibration, planned))
         with warnings.catch_warnings():
