@@ -204,6 +204,7 @@ class Experiment(NamedTuple):
             "truth": values(self.truth),
             "force_range_n": [round(f, 2) if math.isfinite(f) else None for f in self.force_range],
             "clipped_points": self.clipped_points,
+            "repeated_paths": [r.number for r in self.run.repetitions if r.repeated],
             "seconds": round(self.seconds, 3),
         }
 
@@ -576,6 +577,14 @@ def markdown_report(results: Paper1Results) -> str:
         if row["planner"] == "learned" and row["condition"] == "plain":
             per = ", ".join(f"{h} m: {v:.3g}" for h, v in row["per_height_truth_mean"].items())
             lines.append(f"- {row['task']}: {per}")
+    if cfg.repeat_when_clean:
+        lines += ["", "Repetitions that repeated the last path on a table that looked clean (plain):", ""]
+        for task in cfg.tasks:
+            for planner in PLANNERS if cfg.baseline else PLANNERS[:1]:
+                reps = [r for e in results.select(task, planner) for r in e.run.repetitions]
+                if reps:
+                    count = sum(r.repeated for r in reps)
+                    lines.append(f"- {task}, {planner}: {count} of {len(reps)}")
     if "lentils" in cfg.tasks and results.select("lentils"):
         corner = results.select("lentils")[0].run.scene.corner_o
         floor = lentil_distance_floor(cfg.arm, corner)

@@ -49,6 +49,11 @@ def test_quick_run_writes_the_report_figures_and_json(quick_run: tuple[dict, Pat
     report = (out / "report.md").read_text()
     assert "| marker | learned | plain | 1 |" in report and "20.0 +- 15.0 %" in report
     assert record["config"]["repeat_when_clean"] is True and "wiped again along the last path" in report
+    plain = [e for e in record["experiments"] if e["condition"] == "plain"]
+    assert all(set(e["repeated_paths"]) <= {2} for e in plain)  # the first repetition always plans
+    for planner in ("learned", "baseline"):
+        count = sum(len(e["repeated_paths"]) for e in plain if e["planner"] == planner)
+        assert f"- marker, {planner}: {count} of 2" in report  # 1 scene, 2 repetitions
 
 
 def test_the_baseline_cleans_and_the_record_holds_its_scores(quick_run: tuple[dict, Path]) -> None:
