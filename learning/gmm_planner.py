@@ -18,6 +18,10 @@ Two architectures share the head:
   :meth:`GmmNetwork.prepare`, once per image at loading), a 4 x 4
   stride-4 patch convolution and two 3 x 3 stride-2 convolutions (16, 32, 64 channels, ReLU),
   flattened (64 x 8 x 10), fully connected to a 128 latent, then to 45.
+- ``small-coords``: ``small`` with two more input channels, the pixel's row and column
+  scaled to [-1, 1] (CoordConv, Liu et al. 2018): the first convolution can then weigh the
+  dirt it sees by where it is, finer than the 8 x 10 grid the head reads. A plain
+  convolution cannot, and its GMR path is pulled toward the middle of the training paths.
 
 The output bias is set from an EM fit of the training trajectories' (t, x, y) points
 (:meth:`GmmNetwork.init_output_bias`), and the output weights start small, so the untrained
@@ -46,8 +50,8 @@ GMM_IMAGE_SHAPE = (240, 320, 3)
 #: Trajectory samples per motion (paper 1 resamples every demonstration to 200).
 GMM_TRAJECTORY_POINTS = 200
 #: Architectures of :class:`GmmNetwork`.
-GmmArch = Literal["small", "alexnet"]
-GMM_ARCHS: tuple[str, ...] = ("small", "alexnet")
+GmmArch = Literal["small", "small-coords", "alexnet"]
+GMM_ARCHS: tuple[str, ...] = ("small", "small-coords", "alexnet")
 
 
 @dataclass(frozen=True)
@@ -55,7 +59,8 @@ class GmmPlannerConfig:
     """Architecture of the GMM planner.
 
     Attributes:
-        arch: ``"small"`` (default) or ``"alexnet"`` (paper 1).
+        arch: ``"small"`` (default), ``"small-coords"`` (with coordinate channels) or
+            ``"alexnet"`` (paper 1).
         n_components: K, mixture components (5 in paper 1).
         n_points: trajectory samples N (200 in paper 1).
         dropout: dropout probability on the inputs of the fully connected layers; None gives
@@ -89,6 +94,11 @@ class GmmPlannerConfig:
             return self.dropout
         return 0.5 if self.arch == "alexnet" else 0.0
 
+    @property
+    def coordinate_channels(self) -> bool:
+        """Whether the network sees each pixel's row and column beside its colour."""
+        return self.arch == "small-coords"
+
     def to_json(self) -> str:
         """Canonical JSON (sorted keys)."""
         return json.dumps(asdict(self), sort_keys=True)
@@ -118,8 +128,9 @@ def _features(arch: str) -> tuple[nn.Sequential, int]:
             nn.MaxPool2d(3, 2),
         )
         return trunk, 256 * 6 * 9
+    channels = 5 if arch == "small-coords" else 3  # RGB, and the row and column
     trunk = nn.Sequential(
-        nn.Conv2d(3, 16, 4, stride=4),  # 120 x 160 -> 30 x 40
+        nn.Conv2d(channels, 16, 4, stride=4),  # 120 x 160 -> 30 x 40
         nn.ReLU(inplace=True),
         nn.Conv2d(16, 32, 3, stride=2, padding=1),  # -> 15 x 20
         nn.ReLU(inplace=True),
@@ -137,6 +148,7 @@ class GmmNetwork(nn.Module):
     """
 
     times: torch.Tensor
+    coordinates: torch.Tensor
 
     def __init__(self, config: GmmPlannerConfig) -> None:
         super().__init__()
@@ -158,6 +170,9 @@ class GmmNetwork(nn.Module):
         nn.init.zeros_(output.bias)
         times = torch.linspace(0.0, 1.0, config.n_points, dtype=torch.float32)
         self.register_buffer("times", times, persistent=False)
+        _, rows, cols = self.input_shape
+        grid = torch.meshgrid(torch.linspace(-1.0, 1.0, rows), torch.linspace(-1.0, 1.0, cols), indexing="ij")
+        self.register_buffer("coordinates", torch.stack(grid)[None], persistent=False)  # (1, 2, rows, cols)
 
     @property
     def output_layer(self) -> nn.Linear:
@@ -170,21 +185,29 @@ class GmmNetwork(nn.Module):
     @property
     def input_shape(self) -> tuple[int, int, int]:
         """(3, rows, columns) of the prepared input: (3, 120, 160) for ``small``, (3, 240, 320) else."""
-        return (3, 120, 160) if self.config.arch == "small" else (3, 240, 320)
+        return (3, 240, 320) if self.config.arch == "alexnet" else (3, 120, 160)
 
     def prepare(self, images: torch.Tensor) -> torch.Tensor:
         """Virtual images (B, 3, 240, 320) float RGB in [0, 1] -> network input in [-1, 1].
 
-        ``small`` averages 2 x 2 pixel blocks (to 120 x 160). Training prepares every image
-        once, when it is loaded, rather than in each step: at batch 200 this resize and rescale
-        cost more than the network's forward and backward passes together.
+        ``small`` and ``small-coords`` average 2 x 2 pixel blocks (to 120 x 160). Training
+        prepares every image once, when it is loaded, rather than in each step: at batch 200
+        this resize and rescale cost more than the network's forward and backward passes
+        together.
         """
-        if self.config.arch == "small":
+        if self.config.arch != "alexnet":
             images = nn.functional.avg_pool2d(images, 2)
         return images * 2.0 - 1.0
 
     def forward(self, prepared: torch.Tensor) -> torch.Tensor:
-        """Prepared inputs (B, *input_shape) -> (B, 45) outputs (float32, also under autocast)."""
+        """Prepared inputs (B, *input_shape) -> (B, 45) outputs (float32, also under autocast).
+
+        ``small-coords`` appends the coordinate channels here, after any augmentation, so
+        they give the position in the image the network is shown.
+        """
+        if self.config.coordinate_channels:
+            grid = self.coordinates.to(prepared.dtype).expand(prepared.shape[0], -1, -1, -1)
+            prepared = torch.cat([prepared, grid], dim=1)
         return self.head(self.features(prepared)).float()
 
     def regress(self, outputs: torch.Tensor) -> GmrResult[torch.Tensor]:

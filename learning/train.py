@@ -116,7 +116,7 @@ from tableclean.learning.demo_dataset import (
     WipeDemo,
     WipeTorchDataset,
 )
-from tableclean.learning.gmm_planner import GmmNetwork, GmmPlanner, GmmPlannerConfig
+from tableclean.learning.gmm_planner import GMM_ARCHS, GmmNetwork, GmmPlanner, GmmPlannerConfig
 from tableclean.learning.planner import Planner
 from tableclean.learning.trajectory_loss import GAMMA_PAPER, trajectory_loss
 
@@ -170,7 +170,8 @@ class TrainConfig:
 
     Attributes:
         planner: ``"gmm"`` (paper 1) or ``"ddmp"`` (paper 2).
-        arch: GMM architecture, ``"small"`` or ``"alexnet"``.
+        arch: GMM architecture, ``"small"``, ``"small-coords"`` or ``"alexnet"``
+            (:data:`~tableclean.learning.gmm_planner.GMM_ARCHS`).
         epochs: GMM epochs; for the D-DMP the epochs of each stage unless ``stage_epochs``.
         stage_epochs: D-DMP epochs of the three stages, or None.
         batch_size: global batch; None gives 200 demonstrations (GMM, paper 1) or 100 data points
@@ -1015,7 +1016,7 @@ def add_train_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--planner", choices=PLANNERS, default="gmm", help="gmm (paper 1) or ddmp (paper 2)")
     parser.add_argument("--data", required=True, help="HDF5 set of `tableclean generate` (wipe or sweep)")
     parser.add_argument("--out", required=True, help="output folder: checkpoint.pt, metrics.csv, curves.png")
-    parser.add_argument("--arch", choices=("small", "alexnet"), default="small", help="GMM network")
+    parser.add_argument("--arch", choices=GMM_ARCHS, default="small", help="GMM network")
     parser.add_argument("--epochs", type=int, default=10, help="epochs (D-DMP: per stage) (default 10)")
     parser.add_argument("--stage-epochs", type=int, nargs=3, help="D-DMP epochs of stages 1, 2, 3")
     parser.add_argument(

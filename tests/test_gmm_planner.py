@@ -20,7 +20,10 @@ def paths(count: int, seed: int = 0) -> np.ndarray:
     return centres[:, None, :] + shape[None]
 
 
-@pytest.mark.parametrize(("arch", "count"), [("small", 685_213), ("alexnet", 59_281_261)])
+@pytest.mark.parametrize(
+    ("arch", "count"),
+    [("small", 685_213), ("small-coords", 685_213 + 2 * 16 * 4 * 4), ("alexnet", 59_281_261)],
+)
 def test_both_archs_map_images_to_45_outputs_with_a_finite_loss(arch: str, count: int) -> None:
     torch.manual_seed(0)
     network = GmmNetwork(GmmPlannerConfig(arch=arch))  # type: ignore[arg-type]
@@ -104,3 +107,29 @@ def test_plan_returns_gmr_of_the_raw_gmm() -> None:
     )
     np.testing.assert_allclose(plan.trajectory, (weights[..., None] * conditional).sum(axis=0), atol=1e-5)
     assert plan.times.shape == (200,)
+
+
+def test_small_coords_sees_each_pixels_row_and_column_beside_its_colour() -> None:
+    network = GmmNetwork(GmmPlannerConfig(arch="small-coords"))
+    first = network.features[0]
+    assert isinstance(first, torch.nn.Conv2d) and first.in_channels == 5
+    grid = network.coordinates
+    assert grid.shape == (1, 2, 120, 160)
+    torch.testing.assert_close(grid[0, 0, :, 7], torch.linspace(-1.0, 1.0, 120))  # row, top to bottom
+    torch.testing.assert_close(grid[0, 1, 11, :], torch.linspace(-1.0, 1.0, 160))  # column, left to right
+    assert "coordinates" not in network.state_dict()  # made from the config, not stored
+    # with the grid's weights at zero it is the plain network with the same colour weights
+    torch.manual_seed(0)
+    config = GmmPlannerConfig(arch="small-coords", output_weight_std=0.5)
+    network = GmmNetwork(config)
+    plain = GmmNetwork(GmmPlannerConfig(arch="small", output_weight_std=0.5))
+    state = network.state_dict()
+    state["features.0.weight"] = state["features.0.weight"][:, :3]
+    plain.load_state_dict(state)
+    prepared = torch.rand(2, 3, 120, 160) * 2.0 - 1.0
+    first = network.features[0]
+    assert isinstance(first, torch.nn.Conv2d)
+    with torch.no_grad():
+        assert (network(prepared) - plain(prepared)).abs().max() > 1e-3  # it sees where it is
+        first.weight[:, 3:] = 0.0
+        torch.testing.assert_close(network(prepared), plain(prepared))
