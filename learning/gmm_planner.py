@@ -184,7 +184,7 @@ class GmmNetwork(nn.Module):
 
     @property
     def input_shape(self) -> tuple[int, int, int]:
-        """(3, rows, columns) of the prepared input: (3, 120, 160) for ``small``, (3, 240, 320) else."""
+        """(3, rows, columns) of the prepared input: (3, 240, 320) for ``alexnet``, (3, 120, 160) else."""
         return (3, 240, 320) if self.config.arch == "alexnet" else (3, 120, 160)
 
     def prepare(self, images: torch.Tensor) -> torch.Tensor:

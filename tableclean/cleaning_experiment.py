@@ -580,7 +580,7 @@ def markdown_report(results: Paper1Results) -> str:
     if cfg.repeat_when_clean:
         lines += ["", "Repetitions that repeated the last path on a table that looked clean (plain):", ""]
         for task in cfg.tasks:
-            for planner in PLANNERS if cfg.baseline else PLANNERS[:1]:
+            for planner in PLANNERS:
                 reps = [r for e in results.select(task, planner) for r in e.run.repetitions]
                 if reps:
                     count = sum(r.repeated for r in reps)
