@@ -33,6 +33,13 @@ lentils). When too little is left the demo is a fresh one. This is noise injecti
 in the demonstrator's loop (DART, Laskey et al. 2017) with the simulator as the
 table.
 
+With a follow-up planner (``followup_planner``, a trained planner given to
+:func:`generate_wipe_dataset`), the earlier passes are that planner's own paths for
+the image of the table it would see, with no offset: the teacher labels the tables
+the learner leaves, its own mistakes and all (DAgger, Ross et al. 2011, one
+iteration). A planner trained on the teacher's passes alone meets tables in its
+closed loop that no demo showed.
+
 Because G is fitted to marker positions the hand measured through the same model
 forward kinematics (``tableclean calibrate``), the stain in the virtual image lies
 under the recorded trajectory, kinematic errors and all. G is computed once per
@@ -63,7 +70,7 @@ from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import Any, NamedTuple, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -91,6 +98,15 @@ from tableclean.vision.table_calibration import TableCalibration
 from tableclean.vision.virtual_camera import VirtualCamera
 
 FloatArray = NDArray[np.float64]
+
+
+class FollowupPlanner(Protocol):
+    """A planner that makes the earlier passes of follow-up demos (DAgger's learner)."""
+
+    def plan_path(self, image: NDArray[np.uint8]) -> FloatArray:
+        """The (200, 2) hand path (x, y) [m] for a (240, 320, 3) virtual image of the data set's arm."""
+        ...
+
 
 #: Name and version of this generator, stored in every data set's settings.
 GENERATOR = "tableclean.sim.wipe_demos"
@@ -146,6 +162,9 @@ class WipeDemoSettings:
         followup_passes: most earlier passes before a follow-up demo; each follow-up draws
             1 to this many, so the images show the tables of later repetitions too (1, the
             default, gives the same demos as before this setting).
+        followup_planner: what names the planner that makes the earlier passes (its
+            checkpoint's file name and SHA-256), given to :func:`generate_wipe_dataset` as a
+            :class:`FollowupPlanner`; None, the default, moves the teacher's path instead.
         table_only: store the virtual images as a table-only planner sees them
             (``CleanConfig.table_only``): the pixels whose centre is off the table black. The
             raw camera images are stored whole.
@@ -164,6 +183,7 @@ class WipeDemoSettings:
     followup_fraction: float = 0.0
     followup_offset: float = 0.03
     followup_passes: int = 1
+    followup_planner: str | None = None
     table_only: bool = False
 
     def __post_init__(self) -> None:
@@ -195,6 +215,13 @@ class WipeDemoSettings:
                 f"followup_passes must be an integer in [1, {MAX_EARLIER_PASSES}]; "
                 f"got {self.followup_passes!r}"
             )
+        if self.followup_planner is not None and not (
+            isinstance(self.followup_planner, str) and self.followup_planner.strip()
+        ):
+            raise GenerationError(
+                "followup_planner must name the planner (its checkpoint and checksum); "
+                f"got {self.followup_planner!r}"
+            )
         if not isinstance(self.teacher, TeacherConfig):
             raise GenerationError(f"teacher must be a TeacherConfig; got {type(self.teacher).__name__}")
 
@@ -206,6 +233,8 @@ class WipeDemoSettings:
         """The settings as JSON values, with the generator's name and version and the errors used."""
         values = asdict(self)
         values["teacher"] = {k: list(v) if isinstance(v, tuple) else v for k, v in values["teacher"].items()}
+        if values["followup_planner"] is None:
+            del values["followup_planner"]  # so that sets made before the setting still resume
         return {
             "generator": GENERATOR,
             "generator_version": GENERATOR_VERSION,
@@ -303,10 +332,23 @@ class WipeDemoMaker:
         settings: the data set's settings.
         G: (3, 3) the data set's eq. 4 correction (:func:`dataset_calibration`).
         robot: the arm model; built if not given.
+        planner: the planner of the earlier passes; needed when, and only when, the settings
+            name one (``followup_planner``).
+
+    Raises:
+        GenerationError: a planner without ``followup_planner`` in the settings, or the reverse.
     """
 
-    def __init__(self, settings: WipeDemoSettings, G: FloatArray, robot: ICubArmModel | None = None) -> None:
+    def __init__(
+        self,
+        settings: WipeDemoSettings,
+        G: FloatArray,
+        robot: ICubArmModel | None = None,
+        planner: FollowupPlanner | None = None,
+    ) -> None:
+        check_followup_planner(settings, planner)
         self.settings = settings
+        self.planner = planner
         self.robot = robot if robot is not None else ICubArmModel(settings.arm)
         self.errors = settings.errors()
         self.truth = TrueKinematics(self.robot, self.errors)
@@ -349,13 +391,9 @@ class WipeDemoMaker:
             renderer = SceneRenderer(drawn, model=self.robot, settings=self.render_settings)
             followup = None
             if s.followup_fraction > 0.0 and rng.uniform() < s.followup_fraction:
-                followup = self.earlier_pass(drawn, rng)
+                followup = self.earlier_pass(drawn, rng, renderer, q_start)
             world, scene = followup if followup is not None else (None, drawn)
-            raw = renderer.robot_image(q_start, world, eye=s.eye, rng=rng)
-            virtual = self.virtual.warp(raw, q_start)
-            if s.table_only:
-                on_table = table_mask_virtual(scene.table, inset_px=0.0)
-                virtual = np.where(on_table[:, :, None], virtual, np.uint8(0))
+            raw, virtual = self.images(renderer, q_start, world, rng)
             teacher = demonstrate(scene, rng, s.teacher)
             n = max(2, round(teacher.duration * s.recording_rate) + 1)
             path = resample_in_time(teacher.points, n)
@@ -383,13 +421,35 @@ class WipeDemoMaker:
         )
         return DemoRecord(demo, scene, teacher, tracked, q_start)
 
+    def images(
+        self,
+        renderer: SceneRenderer,
+        q_start: FloatArray,
+        world: TableWorld | None,
+        rng: np.random.Generator,
+    ) -> tuple[NDArray[np.uint8], NDArray[np.uint8]]:
+        """The robot camera image of the table (``world``, or the scene when None) and its virtual image."""
+        s = self.settings
+        raw = renderer.robot_image(q_start, world, eye=s.eye, rng=rng)
+        virtual = self.virtual.warp(raw, q_start)
+        if s.table_only:
+            on_table = table_mask_virtual(renderer.scene.table, inset_px=0.0)
+            virtual = np.where(on_table[:, :, None], virtual, np.uint8(0))
+        return raw, virtual
+
     def earlier_pass(
-        self, scene: TableScene, rng: np.random.Generator
+        self,
+        scene: TableScene,
+        rng: np.random.Generator,
+        renderer: SceneRenderer | None = None,
+        q_start: FloatArray | None = None,
     ) -> tuple[TableWorld, TableScene] | None:
         """The table after imperfect earlier passes, and the scene of what they left.
 
         Each pass is the teacher's path for the dirt left (:func:`remaining_dirt`) moved by
-        a normal offset of ``followup_offset`` per axis, wiped at :data:`EARLIER_PASS_FORCE`.
+        a normal offset of ``followup_offset`` per axis, or with a follow-up planner that
+        planner's path for the virtual image of the table now (seen from ``q_start``
+        through ``renderer``); it is wiped at :data:`EARLIER_PASS_FORCE`.
         There is one pass, or with ``followup_passes`` = n > 1 a number drawn from 1 to n;
         the passes stop early when one leaves too little.
 
@@ -404,8 +464,14 @@ class WipeDemoMaker:
         seen: tuple[TableWorld, TableScene] | None = None
         dirt = scene
         for _ in range(count):
-            path = demonstrate(dirt, rng, self.settings.teacher).points
-            path = path + rng.normal(0.0, self.settings.followup_offset, 2)
+            if self.planner is not None:
+                if renderer is None or q_start is None:
+                    raise GenerationError("a follow-up planner's pass needs the renderer and start posture")
+                _, virtual = self.images(renderer, q_start, world, rng)
+                path = np.asarray(self.planner.plan_path(virtual), dtype=float)
+            else:
+                path = demonstrate(dirt, rng, self.settings.teacher).points
+                path = path + rng.normal(0.0, self.settings.followup_offset, 2)
             after = copy.deepcopy(world)
             after.wipe(SpongePath(path, np.full(len(path), EARLIER_PASS_FORCE)))
             left = remaining_dirt(after)
@@ -418,6 +484,28 @@ class WipeDemoMaker:
     def make(self, index: int, dataset_seed: int) -> WipeDemo:
         """The stored demo of :meth:`record`."""
         return self.record(index, dataset_seed).demo
+
+
+def check_followup_planner(settings: WipeDemoSettings, planner: FollowupPlanner | None) -> None:
+    """Refuse a follow-up planner the settings do not name, or named settings without one.
+
+    Raises:
+        GenerationError: the two disagree.
+    """
+    if planner is not None and settings.followup_planner is None:
+        raise GenerationError(
+            "a follow-up planner was given but the settings do not name it; set "
+            "WipeDemoSettings.followup_planner to its checkpoint name and checksum, so the set records it"
+        )
+    if planner is None and settings.followup_planner is not None:
+        raise GenerationError(
+            f"the settings name the follow-up planner {settings.followup_planner!r}, but none was given; "
+            "pass the planner (tableclean generate --followup-planner CHECKPOINT)"
+        )
+    if planner is not None and not callable(getattr(planner, "plan_path", None)):
+        raise GenerationError(
+            f"the follow-up planner needs a plan_path(image) method; got {type(planner).__name__}"
+        )
 
 
 def remaining_dirt(world: TableWorld) -> TableScene | None:
@@ -474,11 +562,11 @@ class GenerationReport(NamedTuple):
 _MAKER: WipeDemoMaker | None = None
 
 
-def _worker_init(settings: WipeDemoSettings, G: FloatArray) -> None:
+def _worker_init(settings: WipeDemoSettings, G: FloatArray, planner: FollowupPlanner | None) -> None:
     """Pool initializer: one maker (robot, tracker, camera) per worker; Ctrl-C is the parent's."""
     global _MAKER
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    _MAKER = WipeDemoMaker(settings, G)
+    _MAKER = WipeDemoMaker(settings, G, planner=planner)
 
 
 def _worker_make(job: tuple[int, int]) -> WipeDemo:
@@ -488,16 +576,22 @@ def _worker_make(job: tuple[int, int]) -> WipeDemo:
 
 
 def _demos(
-    settings: WipeDemoSettings, G: FloatArray, indices: Sequence[int], seed: int, workers: int
+    settings: WipeDemoSettings,
+    G: FloatArray,
+    indices: Sequence[int],
+    seed: int,
+    workers: int,
+    planner: FollowupPlanner | None,
 ) -> Iterator[WipeDemo]:
     """Demos ``indices`` in order, made in this process (1 worker) or in a spawn pool."""
     if workers == 1 or len(indices) <= 1:
-        maker = WipeDemoMaker(settings, G)
+        maker = WipeDemoMaker(settings, G, planner=planner)
         for i in indices:
             yield maker.make(i, seed)
         return
     context = multiprocessing.get_context("spawn")
-    with context.Pool(min(workers, len(indices)), initializer=_worker_init, initargs=(settings, G)) as pool:
+    initargs = (settings, G, planner)
+    with context.Pool(min(workers, len(indices)), initializer=_worker_init, initargs=initargs) as pool:
         yield from pool.imap(_worker_make, [(i, seed) for i in indices], chunksize=1)
 
 
@@ -542,6 +636,7 @@ def generate_wipe_dataset(
     workers: int = 2,
     batch_size: int | None = None,
     progress: bool = True,
+    followup_planner: FollowupPlanner | None = None,
 ) -> GenerationReport:
     """Generate (or resume) a wipe data set of ``count`` demos at ``path`` and write its 70/30 split.
 
@@ -556,15 +651,19 @@ def generate_wipe_dataset(
         workers: processes that make demos, >= 1; 1 works in this process.
         batch_size: demos per atomic batch; default :func:`default_batch_size`.
         progress: show a tqdm bar on stderr.
+        followup_planner: the planner whose paths are the follow-ups' earlier passes, named
+            by ``settings.followup_planner`` (it must be picklable for ``workers`` > 1).
 
     Returns:
         What was done, with the time per demo.
 
     Raises:
-        GenerationError: bad counts, a file holding more than ``count`` demos, or a failed demo.
+        GenerationError: bad counts, a file holding more than ``count`` demos, a failed demo, or
+            a follow-up planner the settings do not name (or the reverse).
         DatasetError: the file holds a set of other settings or seed, or is locked or corrupt.
     """
     settings = settings if settings is not None else WipeDemoSettings()
+    check_followup_planner(settings, followup_planner)
     for name, value, low in (("count", count, 1), ("workers", workers, 1), ("seed", seed, 0)):
         if isinstance(value, bool) or not isinstance(value, int) or value < low:
             raise GenerationError(f"{name} must be an integer >= {low}; got {value!r}")
@@ -595,7 +694,7 @@ def generate_wipe_dataset(
             made_since = time.perf_counter()
             pending: list[WipeDemo] = []
             with bar, _deferred_interrupt() as interrupted:
-                for demo in _demos(settings, G, todo, seed, workers):
+                for demo in _demos(settings, G, todo, seed, workers, followup_planner):
                     if interrupted[0]:
                         raise KeyboardInterrupt
                     pending.append(demo)

@@ -49,6 +49,7 @@ planner and a calibration give the same repetitions every time.
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import math
 import time
@@ -59,6 +60,7 @@ from pathlib import Path
 from typing import Any, NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
+import torch
 from numpy.typing import NDArray
 
 from tableclean.control.trajectory_tracker import SpongeContact, TrackerConfig, TrajectoryTracker
@@ -161,6 +163,65 @@ def load_planner_of_kind(path: str | Path | None, kind: str, default: Path) -> P
             f"To get one, {planner_checkpoint_help(kind)}"
         )
     return planner
+
+
+def plan_for_arm(planner: Planner[Any], image: ImageU8, arm: str, planner_arm: str) -> FloatArray:
+    """A GMM planner's (200, 2) path (x, y) [m] for the virtual image of ``arm``.
+
+    A planner trained on ``planner_arm``'s demonstrations sees the other arm's image
+    mirrored (:meth:`~tableclean.vision.VirtualImageFrame.mirror_image`), and its path is
+    mirrored back (y -> -y), as paper 1 runs the left arm on right-arm demonstrations.
+    """
+    mirrored = arm != planner_arm
+    seen = VIRTUAL_FRAME.mirror_image(image) if mirrored else image
+    planned = np.asarray(planner.plan(seen).trajectory, dtype=float)
+    return planned * np.array([1.0, -1.0]) if mirrored else planned
+
+
+class LearnedPathPlanner:
+    """A GMM planner as a :class:`PathPlanner` of one arm's virtual images.
+
+    ``tableclean generate --followup-planner`` gives it to the demo workers, whose
+    follow-up demos then start from the tables this planner leaves (DAgger). Unpickled
+    in a worker process, it sets torch to one thread, as the workers share the cores.
+
+    Args:
+        planner: a GMM planner.
+        arm: the arm of the images it is given.
+        planner_arm: the arm of the demonstrations it learned from.
+        name: what names it in a data set's settings (its checkpoint and checksum).
+
+    Raises:
+        CheckpointError: a planner that is not a GMM planner.
+    """
+
+    def __init__(
+        self, planner: Planner[Any], arm: str, planner_arm: str = "right", name: str = "gmm"
+    ) -> None:
+        if planner.kind != "gmm":
+            raise CheckpointError(
+                f"the follow-up planner must be a gmm planner; got a {planner.kind} planner. "
+                f"To get one, {planner_checkpoint_help('gmm')}"
+            )
+        self.planner = planner
+        self.arm = arm
+        self.planner_arm = planner_arm
+        self.name = name
+
+    def plan_path(self, image: ImageU8) -> FloatArray:
+        """The planner's (200, 2) path (x, y) [m] for a (240, 320, 3) uint8 virtual image of :attr:`arm`."""
+        return plan_for_arm(self.planner, image, self.arm, self.planner_arm)
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        torch.set_num_threads(1)
+        self.__dict__.update(state)
+
+
+def checkpoint_name(path: str | Path) -> str:
+    """A checkpoint's file name and SHA-256, as a data set records the planner it used."""
+    target = Path(path)
+    digest = hashlib.sha256(target.read_bytes()).hexdigest()
+    return f"{target.name} sha256:{digest}"
 
 
 @dataclass(frozen=True)
@@ -580,10 +641,7 @@ class CleaningPipeline:
             return np.asarray(self.planner.plan_path(image), dtype=float)
         if self.config.table_only:
             image = np.where(self._on_table[:, :, None], image, np.uint8(0))
-        mirrored = self.scene.arm != self.config.planner_arm
-        seen = VIRTUAL_FRAME.mirror_image(image) if mirrored else image
-        planned = np.asarray(self.planner.plan(seen).trajectory, dtype=float)
-        return planned * np.array([1.0, -1.0]) if mirrored else planned
+        return plan_for_arm(self.planner, image, self.scene.arm, self.config.planner_arm)
 
     def looks_clean(self) -> bool:
         """Whether the segmentation sees no dirt (of the scene's task) in the current image."""

@@ -33,7 +33,13 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from tableclean.cleaning_experiment import add_experiment_paper1_arguments, run_experiment_paper1
-from tableclean.cleaning_pipeline import add_clean_arguments, run_clean
+from tableclean.cleaning_pipeline import (
+    LearnedPathPlanner,
+    add_clean_arguments,
+    checkpoint_name,
+    load_gmm_planner,
+    run_clean,
+)
 from tableclean.control import ToolPlacer
 from tableclean.demo import (
     DEMO_ARM,
@@ -279,6 +285,19 @@ def _calibrate(args: argparse.Namespace) -> int:
 _DEFAULT_COUNTS = {"wipe-marker": 659, "wipe-lentils": 659, "wipe": 659, "sweep": 50}
 
 
+def _followup_planner(args: argparse.Namespace) -> LearnedPathPlanner | None:
+    """The planner of ``generate --followup-planner``, named by its checkpoint's checksum, or None."""
+    if args.followup_planner is None:
+        return None
+    if args.followups == 0.0:
+        raise GenerationError(
+            "--followup-planner makes the earlier passes of follow-up demos; also pass "
+            "--followups F (the share of follow-ups, e.g. 0.5)"
+        )
+    learned = load_gmm_planner(args.followup_planner)
+    return LearnedPathPlanner(learned, args.arm, name=checkpoint_name(args.followup_planner))
+
+
 def _generate(args: argparse.Namespace) -> int:
     from tableclean.sim.sweep_demos import generate_sweep_dataset
     from tableclean.sim.wipe_demos import WipeDemoSettings, generate_wipe_dataset
@@ -286,9 +305,12 @@ def _generate(args: argparse.Namespace) -> int:
     count = _DEFAULT_COUNTS[args.task] if args.count is None else args.count
     out = Path(args.out or f"out/{args.task}_demos.h5")
     try:
+        if args.task == "sweep" and args.followup_planner is not None:
+            raise GenerationError("--followup-planner is for wipe demos; sweep demos have no follow-ups")
         if args.task == "sweep":
             report = generate_sweep_dataset(out, count, args.seed, progress=not args.no_progress)
         else:
+            followup_planner = _followup_planner(args)
             settings = WipeDemoSettings(
                 task=args.task,
                 arm=args.arm,
@@ -298,10 +320,17 @@ def _generate(args: argparse.Namespace) -> int:
                 ),
                 followup_fraction=args.followups,
                 followup_passes=args.followup_passes,
+                followup_planner=None if followup_planner is None else followup_planner.name,
                 table_only=args.table_only,
             )
             report = generate_wipe_dataset(
-                out, count, args.seed, settings, workers=args.workers, progress=not args.no_progress
+                out,
+                count,
+                args.seed,
+                settings,
+                workers=args.workers,
+                progress=not args.no_progress,
+                followup_planner=followup_planner,
             )
     except KeyboardInterrupt:
         print(
@@ -595,6 +624,13 @@ def build_parser() -> argparse.ArgumentParser:
         default=1,
         help="most earlier passes before a follow-up demo, each follow-up drawing 1 to this many, so "
         "the images show the tables of later repetitions too (default 1)",
+    )
+    gen.add_argument(
+        "--followup-planner",
+        metavar="CHECKPOINT",
+        help="a GMM checkpoint whose own paths make the follow-ups' earlier passes, with no offset: the "
+        "teacher then demonstrates on the tables that planner leaves (DAgger); default: the teacher's "
+        "path moved at random",
     )
     gen.add_argument(
         "--reverse-probability",

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import pickle
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -13,6 +14,7 @@ import pytest
 from tableclean.cleaning_pipeline import (
     CleanConfig,
     CleaningPipeline,
+    LearnedPathPlanner,
     Repetition,
     calibrate_scene,
     load_calibration,
@@ -181,6 +183,12 @@ def test_the_other_arm_plans_through_the_sagittal_mirror(planner: Planner[Any]) 
     np.testing.assert_allclose(pipeline.plan(image), expected, atol=1e-9)
     same_arm = CleaningPipeline(scene, planner, config=CleanConfig(planner_arm="left", table_only=False))
     np.testing.assert_allclose(same_arm.plan(image), np.asarray(planner.plan(image).trajectory), atol=1e-9)
+    # the follow-up planner of `generate` mirrors the same way, also after pickling (spawn workers)
+    learned = LearnedPathPlanner(planner, "left", name="tiny")
+    np.testing.assert_allclose(learned.plan_path(image), expected, atol=1e-9)
+    np.testing.assert_allclose(pickle.loads(pickle.dumps(learned)).plan_path(image), expected, atol=1e-6)
+    with pytest.raises(CheckpointError, match="gmm planner"):
+        LearnedPathPlanner(load(tiny_ddmp_checkpoint()), "left")
 
 
 def test_the_planner_sees_the_table_only_unless_told_otherwise(planner: Planner[Any]) -> None:

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import pytest
 
+from tableclean.cleaning_pipeline import DEFAULT_GMM_CHECKPOINT, SHIPPED_MODELS, checkpoint_name
 from tableclean.cli import main
 from tableclean.learning.demo_dataset import DemoDataset, SweepDemo, WipeDemo
 from tableclean.sim.wipe_demos import GENERATOR_VERSION
@@ -68,6 +69,42 @@ def test_generate_with_followups_a_habitual_teacher_and_table_only_images_record
     # resuming with other settings is refused: the set would mix two kinds of demos
     assert main([*args[:4], "3", *args[5:], "--no-progress"]) == 2
     assert "settings" in capsys.readouterr().err
+
+
+def test_generate_with_a_followup_planner_records_it_and_starts_from_the_tables_it_leaves(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    args = ["generate", "--task", "wipe-lentils", "--count", "3", "--no-progress", "--followups", "1"]
+    teacher, learner = tmp_path / "teacher.h5", tmp_path / "learner.h5"
+    assert main([*args, "--out", str(teacher), "--workers", "1"]) == 0
+    # two spawn workers: the planner travels to them pickled
+    planner = ["--followup-planner", str(DEFAULT_GMM_CHECKPOINT)]
+    assert main([*args, "--out", str(learner), "--workers", "2", *planner]) == 0
+    with DemoDataset(teacher, WipeDemo) as moved, DemoDataset(learner, WipeDemo) as planned:
+        assert "followup_planner" not in moved.settings
+        assert planned.settings["followup_planner"] == checkpoint_name(DEFAULT_GMM_CHECKPOINT)
+        # the same drawn tables, each left by another earlier pass
+        assert [d.seed for d in moved] == [d.seed for d in planned]
+        assert all(a.scene_json != b.scene_json for a, b in zip(moved, planned, strict=True))
+    capsys.readouterr()
+    # resuming with another follow-up planner (or none) is refused
+    assert main([*args[:4], "4", *args[5:], "--out", str(learner), "--workers", "1"]) == 2
+    assert "settings" in capsys.readouterr().err
+
+
+def test_bad_followup_planners_are_clear_errors(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "x.h5"
+    args = ["generate", "--count", "2", "--out", str(out), "--no-progress"]
+    cases = [
+        (["--followup-planner", str(DEFAULT_GMM_CHECKPOINT)], "also pass --followups"),
+        (["--followups", "1", "--followup-planner", str(tmp_path / "none.pt")], "does not exist"),
+        (["--followups", "1", "--followup-planner", str(SHIPPED_MODELS / "ddmp.pt")], "needs a gmm planner"),
+        (["--task", "sweep", "--followup-planner", str(DEFAULT_GMM_CHECKPOINT)], "sweep demos have no"),
+    ]
+    for options, message in cases:
+        assert main([*args, *options]) == 2
+        assert message in capsys.readouterr().err
+    assert not out.exists()
 
 
 def test_generate_sweep_writes_a_sweep_set(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import cv2
@@ -13,8 +14,10 @@ from tableclean.errors import DatasetError, GenerationError
 from tableclean.learning.demo_dataset import DatasetWriter, DemoDataset, WipeDemo
 from tableclean.robots.icub import ICUB_TABLE_X, ICUB_TABLE_Y
 from tableclean.sim import SpongePath, TableWorld, world_metrics
-from tableclean.sim.scene_rendering import table_mask_virtual
+from tableclean.sim.scene import TableScene
+from tableclean.sim.scene_rendering import SceneRenderer, table_mask_virtual
 from tableclean.sim.wipe_demos import (
+    EARLIER_PASS_FORCE,
     DemoRecord,
     WipeDemoMaker,
     WipeDemoSettings,
@@ -25,6 +28,7 @@ from tableclean.sim.wipe_demos import (
     remaining_dirt,
     resample_in_time,
 )
+from tableclean.sim.wipe_teacher import TeacherConfig, demonstrate
 from tableclean.vision.virtual_camera import VIRTUAL_FRAME
 
 SEED = 11
@@ -216,6 +220,75 @@ def test_follow_ups_of_several_earlier_passes_show_the_tables_of_later_repetitio
     # one to four passes (2.5 on average) leave less ink, and lentils nearer o, than one
     assert np.mean(ink[4]) < 0.7 * np.mean(ink[1])
     assert np.mean(m2[4]) < np.mean(m2[1]) - 0.01
+
+
+class _RecordingPlanner:
+    """A follow-up planner that keeps the images it is shown and plans a fixed path for them."""
+
+    def __init__(self, path: np.ndarray) -> None:
+        self.path = path
+        self.images: list[np.ndarray] = []
+
+    def plan_path(self, image: np.ndarray) -> np.ndarray:
+        self.images.append(image)
+        return self.path
+
+
+def _lentil_m2(scene: TableScene) -> float:
+    metrics = world_metrics(TableWorld.from_scene(scene)).lentils
+    assert metrics is not None
+    return metrics.m2
+
+
+def test_a_followup_planner_makes_the_earlier_passes_from_the_image_of_the_table_it_would_see(
+    records: list[DemoRecord], maker: WipeDemoMaker
+) -> None:
+    index = next(i for i, r in enumerate(records) if r.demo.task == "wipe-lentils")
+    fresh = records[index]
+    drawn = fresh.scene
+    named = WipeDemoSettings(followup_fraction=1.0, followup_planner="test planner")
+    G = dataset_calibration(named).G
+    # a planner whose path misses the table: the follow-up's table is the drawn one, untouched
+    away = _RecordingPlanner(np.column_stack([np.linspace(3.0, 3.2, 200), np.zeros(200)]))
+    missed = WipeDemoMaker(named, G, planner=away).record(index, SEED)
+    assert missed.scene == drawn and len(away.images) == 1
+    shown = away.images[0]
+    assert shown.shape == (240, 320, 3) and shown.dtype == np.uint8
+    # it saw the table the fresh demo shows (the renderer's noise differs), so it saw the lentils
+    assert np.abs(shown.astype(float) - fresh.demo.virtual_image).mean() < 3.0
+    # a planner whose path drags the lentils (the exact teacher's): the teacher then demonstrates
+    # on the lentils that path left (the same seed gives the same scene as drawn)
+    drag = demonstrate(drawn, np.random.default_rng(0), TeacherConfig(variability=0.0)).points
+    dragger = _RecordingPlanner(drag)
+    dragged = WipeDemoMaker(named, G, planner=dragger).record(index, SEED)
+    assert dragged.scene.table == drawn.table and len(dragger.images) == 1
+    world = TableWorld.from_scene(drawn)
+    world.wipe(SpongePath(drag, np.full(len(drag), EARLIER_PASS_FORCE)))
+    assert dragged.scene == replace(drawn, dirt=world.scene().dirt)
+    assert _lentil_m2(dragged.scene) < _lentil_m2(drawn)
+    # with several passes, it plans each from the table the previous one left
+    several = replace(named, followup_passes=4)
+    repeat = _RecordingPlanner(drag)
+    WipeDemoMaker(several, G, planner=repeat).earlier_pass(
+        drawn, np.random.default_rng(3), SceneRenderer(drawn, model=maker.robot), fresh.q_start
+    )
+    assert len(repeat.images) == int(np.random.default_rng(3).integers(1, 5))
+
+
+def test_a_followup_planner_is_named_in_the_settings_and_refused_unnamed(tmp_path: Path) -> None:
+    assert "followup_planner" not in WipeDemoSettings().to_dict()  # sets made before it still resume
+    named = WipeDemoSettings(followup_fraction=1.0, followup_planner="gmm.pt sha256:00")
+    assert named.to_dict()["followup_planner"] == "gmm.pt sha256:00"
+    planner = _RecordingPlanner(np.zeros((200, 2)))
+    with pytest.raises(GenerationError, match="do not name it"):
+        generate_wipe_dataset(tmp_path / "x.h5", 2, 0, WipeDemoSettings(), followup_planner=planner)
+    with pytest.raises(GenerationError, match="none was given"):
+        generate_wipe_dataset(tmp_path / "x.h5", 2, 0, named)
+    with pytest.raises(GenerationError, match="plan_path"):
+        generate_wipe_dataset(tmp_path / "x.h5", 2, 0, named, followup_planner=object())  # type: ignore[arg-type]
+    with pytest.raises(GenerationError, match="followup_planner must name"):
+        WipeDemoSettings(followup_planner=" ")
+    assert not (tmp_path / "x.h5").exists()
 
 
 def test_table_only_images_are_black_off_the_table_and_unchanged_on_it(records: list[DemoRecord]) -> None:
