@@ -19,6 +19,7 @@ anything else (wrong size, channels first, RGBA, another dtype, NaN) raises
 from __future__ import annotations
 
 import abc
+import hashlib
 import os
 from dataclasses import dataclass
 from typing import Any, ClassVar, Generic, NamedTuple, TypeVar
@@ -184,6 +185,19 @@ class Planner(abc.ABC, Generic[RawT]):
     @abc.abstractmethod
     def network(self) -> torch.nn.Module:
         """The torch module (for training and state dicts)."""
+
+    def weights_checksum(self) -> str:
+        """SHA-256 hex digest of the planner's kind and weights (each tensor's name, dtype, shape, bytes).
+
+        Two checkpoints of the same weights have the same digest whatever else they hold
+        (training history, the data set's record): it names the planner itself.
+        """
+        digest = hashlib.sha256(self.kind.encode())
+        for name, tensor in sorted(self.network.state_dict().items()):
+            values = tensor.detach().cpu().contiguous()
+            digest.update(f"\n{name}|{values.dtype}|{tuple(values.shape)}\n".encode())
+            digest.update(values.numpy().tobytes())
+        return digest.hexdigest()
 
     def plan_many(
         self, images: ArrayLike | torch.Tensor, options: PlanOptions | None = None

@@ -162,8 +162,8 @@ class WipeDemoSettings:
         followup_passes: most earlier passes before a follow-up demo; each follow-up draws
             1 to this many, so the images show the tables of later repetitions too (1, the
             default, gives the same demos as before this setting).
-        followup_planner: what names the planner that makes the earlier passes (its
-            checkpoint's file name and SHA-256), given to :func:`generate_wipe_dataset` as a
+        followup_planner: what names the planner that makes the earlier passes (the
+            SHA-256 of its weights), given to :func:`generate_wipe_dataset` as a
             :class:`FollowupPlanner`; None, the default, moves the teacher's path instead.
         table_only: store the virtual images as a table-only planner sees them
             (``CleanConfig.table_only``): the pixels whose centre is off the table black. The
@@ -219,7 +219,7 @@ class WipeDemoSettings:
             isinstance(self.followup_planner, str) and self.followup_planner.strip()
         ):
             raise GenerationError(
-                "followup_planner must name the planner (its checkpoint and checksum); "
+                "followup_planner must name the planner (the checksum of its weights); "
                 f"got {self.followup_planner!r}"
             )
         if not isinstance(self.teacher, TeacherConfig):
@@ -495,7 +495,7 @@ def check_followup_planner(settings: WipeDemoSettings, planner: FollowupPlanner 
     if planner is not None and settings.followup_planner is None:
         raise GenerationError(
             "a follow-up planner was given but the settings do not name it; set "
-            "WipeDemoSettings.followup_planner to its checkpoint name and checksum, so the set records it"
+            "WipeDemoSettings.followup_planner to the checksum of its weights, so the set records it"
         )
     if planner is None and settings.followup_planner is not None:
         raise GenerationError(

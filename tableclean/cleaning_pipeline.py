@@ -49,7 +49,6 @@ planner and a calibration give the same repetitions every time.
 from __future__ import annotations
 
 import argparse
-import hashlib
 import json
 import math
 import time
@@ -189,15 +188,17 @@ class LearnedPathPlanner:
         planner: a GMM planner.
         arm: the arm of the images it is given.
         planner_arm: the arm of the demonstrations it learned from.
-        name: what names it in a data set's settings (its checkpoint and checksum).
+
+    Attributes:
+        name: what names it in a data set's settings: ``"gmm weights sha256:<hex>"``
+            (:meth:`~tableclean.learning.planner.Planner.weights_checksum`), the same for
+            every checkpoint file of these weights.
 
     Raises:
         CheckpointError: a planner that is not a GMM planner.
     """
 
-    def __init__(
-        self, planner: Planner[Any], arm: str, planner_arm: str = "right", name: str = "gmm"
-    ) -> None:
+    def __init__(self, planner: Planner[Any], arm: str, planner_arm: str = "right") -> None:
         if planner.kind != "gmm":
             raise CheckpointError(
                 f"the follow-up planner must be a gmm planner; got a {planner.kind} planner. "
@@ -206,7 +207,7 @@ class LearnedPathPlanner:
         self.planner = planner
         self.arm = arm
         self.planner_arm = planner_arm
-        self.name = name
+        self.name = f"{planner.kind} weights sha256:{planner.weights_checksum()}"
 
     def plan_path(self, image: ImageU8) -> FloatArray:
         """The planner's (200, 2) path (x, y) [m] for a (240, 320, 3) uint8 virtual image of :attr:`arm`."""
@@ -215,13 +216,6 @@ class LearnedPathPlanner:
     def __setstate__(self, state: dict[str, Any]) -> None:
         torch.set_num_threads(1)
         self.__dict__.update(state)
-
-
-def checkpoint_name(path: str | Path) -> str:
-    """A checkpoint's file name and SHA-256, as a data set records the planner it used."""
-    target = Path(path)
-    digest = hashlib.sha256(target.read_bytes()).hexdigest()
-    return f"{target.name} sha256:{digest}"
 
 
 @dataclass(frozen=True)

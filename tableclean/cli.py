@@ -36,7 +36,6 @@ from tableclean.cleaning_experiment import add_experiment_paper1_arguments, run_
 from tableclean.cleaning_pipeline import (
     LearnedPathPlanner,
     add_clean_arguments,
-    checkpoint_name,
     load_gmm_planner,
     run_clean,
 )
@@ -286,7 +285,7 @@ _DEFAULT_COUNTS = {"wipe-marker": 659, "wipe-lentils": 659, "wipe": 659, "sweep"
 
 
 def _followup_planner(args: argparse.Namespace) -> LearnedPathPlanner | None:
-    """The planner of ``generate --followup-planner``, named by its checkpoint's checksum, or None."""
+    """The planner of ``generate --followup-planner``, named by its weights' checksum, or None."""
     if args.followup_planner is None:
         return None
     if args.followups == 0.0:
@@ -294,8 +293,7 @@ def _followup_planner(args: argparse.Namespace) -> LearnedPathPlanner | None:
             "--followup-planner makes the earlier passes of follow-up demos; also pass "
             "--followups F (the share of follow-ups, e.g. 0.5)"
         )
-    learned = load_gmm_planner(args.followup_planner)
-    return LearnedPathPlanner(learned, args.arm, name=checkpoint_name(args.followup_planner))
+    return LearnedPathPlanner(load_gmm_planner(args.followup_planner), args.arm)
 
 
 def _generate(args: argparse.Namespace) -> int:

@@ -184,7 +184,7 @@ def test_the_other_arm_plans_through_the_sagittal_mirror(planner: Planner[Any]) 
     same_arm = CleaningPipeline(scene, planner, config=CleanConfig(planner_arm="left", table_only=False))
     np.testing.assert_allclose(same_arm.plan(image), np.asarray(planner.plan(image).trajectory), atol=1e-9)
     # the follow-up planner of `generate` mirrors the same way, also after pickling (spawn workers)
-    learned = LearnedPathPlanner(planner, "left", name="tiny")
+    learned = LearnedPathPlanner(planner, "left")
     np.testing.assert_allclose(learned.plan_path(image), expected, atol=1e-9)
     np.testing.assert_allclose(pickle.loads(pickle.dumps(learned)).plan_path(image), expected, atol=1e-6)
     with pytest.raises(CheckpointError, match="gmm planner"):

@@ -49,6 +49,25 @@ def test_load_round_trips_both_planners(kind: str, tmp_path: Path) -> None:
     np.testing.assert_array_equal(loaded.plan(image).trajectory, planner.plan(image).trajectory)
 
 
+def test_the_weights_checksum_names_the_weights_whatever_else_the_checkpoint_holds(tmp_path: Path) -> None:
+    planner = gmm_planner()
+    digest = planner.weights_checksum()
+    assert len(digest) == 64 and int(digest, 16) >= 0
+    plain = save(planner, tmp_path / "plain.pt")
+    payload = {
+        "planner": "gmm",
+        "planner_config": planner.config.to_json(),
+        "model": planner.network.state_dict(),
+    }
+    annotated = write_checkpoint(tmp_path / "annotated.pt", {**payload, "history": [{"epoch": 1}]})
+    assert plain.read_bytes() != annotated.read_bytes()
+    assert load(plain).weights_checksum() == load(annotated).weights_checksum() == digest
+    with torch.no_grad():
+        planner.network.output_layer.bias[0] += 1e-6  # one weight, one float32 step or so
+    assert planner.weights_checksum() != digest
+    assert DdmpPlanner().weights_checksum() != digest
+
+
 def test_gmm_plan_and_plan_many_agree_and_carry_covariances() -> None:
     planner = gmm_planner()
     images = np.stack([rgb((240, 320, 3), seed) for seed in range(3)])
