@@ -1,21 +1,24 @@
 """Make the shipped planner checkpoints, models/gmm_small.pt and models/ddmp.pt, with their JSON.
 
 You will see each data set generated, each planner trained (``tableclean train``), then one
-line per model with its test metrics. Each model ships as a slim checkpoint (weights, configs
-and history; no optimiser state) beside a JSON with its configs, data-set settings, seed,
-training time, final train/test metrics (``planner_evaluation.summary_metrics``, stored
-images) and the metrics on a fresh seeded validation set that ``tests/test_shipped_models.py``
-regenerates and checks. Data and runs go to ``--work``; a rerun resumes them. The D-DMP's
-stage 1 inserts object images cut from marker-free renders of fresh scenes (paper 2 Fig. 5b,
-``objects.npz``).
+line per model with its test metrics. The GMM is trained in DAgger rounds (see
+:data:`GMM_DAGGER_ROUNDS`): the follow-up demos of each round start from the tables the
+previous round's planner leaves, and the round before gmm_small ships beside it. Each model
+ships as a slim checkpoint (weights, configs and history; no optimiser state) beside a JSON
+with its configs, data-set settings, seed, training time, final train/test metrics
+(``planner_evaluation.summary_metrics``, stored images) and the metrics on a fresh seeded
+validation set that ``tests/test_shipped_models.py`` regenerates and checks. Data and runs go
+to ``--work``; a rerun resumes them. The D-DMP's stage 1 inserts object images cut from
+marker-free renders of fresh scenes (paper 2 Fig. 5b, ``objects.npz``).
 
-    python examples/train_shipped_models.py            # models/ (over an hour on 2 cores, mostly the GMM)
+    python examples/train_shipped_models.py            # models/ (about 45 min per GMM round on 2 cores)
     python examples/train_shipped_models.py --quick    # tiny sets, 1 epoch, into out/quick_models
 """
 
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 from pathlib import Path
 from typing import Any
@@ -28,44 +31,70 @@ from tableclean.learning.demo_dataset import DemoDataset, SweepDemo, WipeDemo
 from tableclean.learning.planner import load
 from tableclean.learning.planner_evaluation import summary_metrics
 
-#: name -> (planner, task, demos, train options); paper 1's 659 wipes with factor-21 augmentation,
-#: paper 2's 50 sweeps. GMM batches of 50 wipes: the set is small, so more steps. D-DMP: paper 2's
-#: batch of 100 data points (clock samples) in stages 2 and 3; stage 1's data points are images,
-#: 100 of them a step take ~2.5 s on a CPU core, so stage 1 takes one image a step (3 variants
-#: per motion: its own and two with an inserted object). Stage 3 is one epoch (168 steps, each
-#: ~33 images through the convolutions) at 1e-4, so it refines stage 2 instead of undoing it.
-#: A learned soft-argmax gain (Levine et al.'s temperature) keeps the map's mass on the object.
+#: Paper 1's 659 wipes with factor-21 augmentation, paper 2's 50 sweeps. GMM batches of 50
+#: wipes: the set is small, so more steps. D-DMP: paper 2's batch of 100 data points (clock
+#: samples) in stages 2 and 3; stage 1's data points are images, 100 of them a step take ~2.5 s on
+#: a CPU core, so stage 1 takes one image a step (3 variants per motion: its own and two with an
+#: inserted object). Stage 3 is one epoch (168 steps, each ~33 images through the convolutions)
+#: at 1e-4, so it refines stage 2 instead of undoing it. A learned soft-argmax gain (Levine et
+#: al.'s temperature) keeps the map's mass on the object.
 DDMP_OPTIONS = (
     "--stage-epochs 40 150 1 --stage-batches 1 100 100 --stage1-augment 3 --stage3-lr 1e-4"
     " --learned-temperature"
 )
+GMM_OPTIONS = "--epochs 48 --lr-drop-epochs 8 --batch-size 50 --augment 21 --workers 2 --threads 1"
+#: ``tableclean generate`` options of the GMM's first round. Its teacher has a habit: it always
+#: starts a wipe at the same end and steps to the same side. The default teacher picks both at
+#: random, and the GMR path, a conditional mean, averages the four orders into a short stroke at the
+#: stain's centre (one pass of the mean of 40 default demos leaves 33 % of the marker, of habitual
+#: ones 11 %, of a single demo 8 %). Its lentil teacher always drags in one stroke: the default one
+#: drags 55 % of random clusters in two (the wide ones, and narrow ones at random), and GMR's mean
+#: of one- and two-stroke drags stops short of the corner. Half the wipes are follow-ups: the table
+#: after an earlier, imperfect pass (``sim.wipe_demos``), so the planner learns the repetitions
+#: after the first. The images are table-only, as ``tableclean clean`` shows them to the planner.
+TEACHER_OPTIONS = "--reverse-probability 0 --lentil-strokes 1 --followups 0.5 --table-only"
+#: DAgger rounds after the first (Ross et al. 2011): round k's follow-ups start from the tables that
+#: 1 to 4 passes of round k-1's planner leave (``generate --followup-planner``), and the teacher
+#: demonstrates there; the fresh demos are round 0's. A planner trained on the teacher's passes
+#: alone meets tables in its own loop that no demo showed: its drags start inside the lentils and
+#: stop short of the corner, and the lentils it leaves it never learned to reach.
+GMM_DAGGER_ROUNDS = 1
+QUICK_DAGGER_ROUNDS = 1
+
+
+def gmm_rounds(dagger_rounds: int) -> dict[str, str]:
+    """Model name -> ``generate`` options of each GMM round, in training order; the last is gmm_small."""
+    names = [f"gmm_small_round{k}" for k in range(dagger_rounds)] + ["gmm_small"]
+    rounds = {names[0]: TEACHER_OPTIONS}
+    for previous, name in itertools.pairwise(names):
+        rounds[name] = f"{TEACHER_OPTIONS} --followup-passes 4 --followup-planner {previous}.pt"
+    return rounds
+
+
+#: name -> (planner, task, demos, train options, generate options), in training order.
 FULL = {
-    "gmm_small": (
-        "gmm",
-        "wipe",
-        659,
-        "--epochs 48 --lr-drop-epochs 8 --batch-size 50 --augment 21 --workers 2 --threads 1",
-    ),
-    "ddmp": ("ddmp", "sweep", 50, f"{DDMP_OPTIONS} --threads 1"),
+    **{
+        name: ("gmm", "wipe", 659, GMM_OPTIONS, extra)
+        for name, extra in gmm_rounds(GMM_DAGGER_ROUNDS).items()
+    },
+    "ddmp": ("ddmp", "sweep", 50, f"{DDMP_OPTIONS} --threads 1", ""),
 }
 QUICK = {
-    "gmm_small": ("gmm", "wipe", 16, "--epochs 1 --batch-size 8 --threads 1"),
-    "ddmp": ("ddmp", "sweep", 6, "--stage-epochs 1 1 1 --stage-batches 2 100 100 --threads 1"),
+    **{
+        name: ("gmm", "wipe", 16, "--epochs 1 --batch-size 8 --threads 1", extra)
+        for name, extra in gmm_rounds(QUICK_DAGGER_ROUNDS).items()
+    },
+    "ddmp": ("ddmp", "sweep", 6, "--stage-epochs 1 1 1 --stage-batches 2 100 100 --threads 1", ""),
 }
-#: ``tableclean generate`` options per model. The GMM's teacher has a habit: it always starts a wipe
-#: at the same end and steps to the same side. The default teacher picks both at random, and the
-#: GMR path, a conditional mean, averages the four orders into a short stroke at the stain's centre
-#: (one pass of the mean of 40 default demos leaves 33 % of the marker, of habitual ones 11 %, of a
-#: single demo 8 %). Its lentil teacher always drags in one stroke: the default one drags 55 % of
-#: random clusters in two (the wide ones, and narrow ones at random), and GMR's mean of one- and
-#: two-stroke drags stops short of the corner. Half the wipes are follow-ups: the table after an
-#: earlier, imperfect pass
-#: (``sim.wipe_demos``), so the planner learns the repetitions after the first. The images are
-#: table-only, as ``tableclean clean`` shows them to the planner.
-GENERATE_OPTIONS = {
-    "gmm_small": "--reverse-probability 0 --lentil-strokes 1 --followups 0.5 --table-only",
-    "ddmp": "",
-}
+
+
+def shipped(dagger_rounds: int) -> tuple[str, ...]:
+    """The models written to the model folder: the two planners, and the GMM round whose planner
+    made gmm_small's follow-ups (the test makes its validation set with it again). Earlier rounds
+    go to the work folder's models/."""
+    return ("gmm_small", f"gmm_small_round{dagger_rounds - 1}", "ddmp")
+
+
 #: Object images for the D-DMP's stage 1: (count, scene seed); the scenes differ from the sets'.
 OBJECTS = (16, 10_000)
 #: The fresh validation sets: (demos, seed), generated with the model's options again by the test.
@@ -78,8 +107,20 @@ def arguments(task: str, count: int, seed: int, out: str) -> list[str]:
     return ["--task", task, "--count", str(count), "--seed", str(seed), "--out", out]
 
 
-def generate(task: str, count: int, seed: int, path: Path, options: str = "") -> None:
-    status = tableclean(["generate", *arguments(task, count, seed, str(path)), *options.split()])
+def generate(
+    task: str, count: int, seed: int, path: Path, options: str = "", models: tuple[Path, ...] = ()
+) -> None:
+    """``tableclean generate``; a ``--followup-planner`` file name is looked up in the folders ``models``."""
+    extra = options.split()
+    if "--followup-planner" in extra:
+        at = extra.index("--followup-planner") + 1
+        found = [folder / extra[at] for folder in models if (folder / extra[at]).is_file()]
+        if not found:
+            raise SystemExit(
+                f"{extra[at]}, the planner of the follow-ups, is in none of {models}: make it first"
+            )
+        extra[at] = str(found[0])
+    status = tableclean(["generate", *arguments(task, count, seed, str(path)), *extra])
     if status != 0:
         raise SystemExit(status)
 
@@ -120,12 +161,23 @@ def object_patches(count: int, seed: int, path: Path) -> Path:
     return path
 
 
-def ship(name: str, planner: str, task: str, count: int, options: str, work: Path, out: Path) -> dict:
-    extra = GENERATE_OPTIONS[name]
-    suffix = extra.replace("--", "_").replace(" ", "")  # the options in the file names
+def ship(
+    name: str,
+    spec: tuple[str, str, int, str, str],
+    work: Path,
+    out: Path,
+    models: tuple[Path, ...],
+) -> dict:
+    """Generate model ``name``'s data, train it (resumably), write its slim checkpoint and JSON to ``out``.
+
+    ``spec`` is its (planner, task, demos, train options, generate options); a follow-up
+    planner of the generate options is looked up in ``models``.
+    """
+    planner, task, count, options, extra = spec
+    suffix = extra.replace("--", "_").replace(" ", "").replace(".pt", "")  # the options in the file names
     data = work / f"{task}{count}{suffix}.h5"
     run = work / "runs" / name
-    generate(task, count, SEED, data, extra)
+    generate(task, count, SEED, data, extra, models)
     extra_args = extra.split()
     command = ["train", "--planner", planner, "--data", str(data), "--out", str(run), "--seed", str(SEED)]
     if planner == "ddmp":
@@ -139,9 +191,9 @@ def ship(name: str, planner: str, task: str, count: int, options: str, work: Pat
     model = load(out / f"{name}.pt")
     demo_type: type[WipeDemo] | type[SweepDemo] = WipeDemo if task == "wipe" else SweepDemo
     dataset: DemoDataset[Any] = DemoDataset(data, demo_type)
-    val_count, val_seed = VALIDATION[name]
+    val_count, val_seed = VALIDATION["gmm_small" if name.startswith("gmm_small") else name]
     val_data = work / f"{task}{val_count}_seed{val_seed}{suffix}.h5"
-    generate(task, val_count, val_seed, val_data, extra)
+    generate(task, val_count, val_seed, val_data, extra, models)
     history = payload["history"]
     record = {
         "planner": planner,
@@ -189,15 +241,20 @@ def main() -> None:
         "--work", default=None, help="data and runs (default out/shipped_work, or out/quick_work)"
     )
     parser.add_argument("--out", default=None, help="model folder (default models, or out/quick_models)")
-    parser.add_argument("--only", choices=tuple(FULL), help="make one of the models")
+    parser.add_argument(
+        "--only", choices=tuple(FULL), help="make one of the models (a GMM round needs the round before it)"
+    )
     args = parser.parse_args()
     work = Path(args.work or ("out/quick_work" if args.quick else "out/shipped_work"))
     out = Path(args.out or ("out/quick_models" if args.quick else "models"))
     out.mkdir(parents=True, exist_ok=True)
-    for name, (planner, task, count, options) in (QUICK if args.quick else FULL).items():
+    rounds = work / "models"  # the GMM rounds that do not ship
+    rounds.mkdir(parents=True, exist_ok=True)
+    ships = shipped(QUICK_DAGGER_ROUNDS if args.quick else GMM_DAGGER_ROUNDS)
+    for name, spec in (QUICK if args.quick else FULL).items():
         if args.only and name != args.only:
             continue
-        record = ship(name, planner, task, count, options, work, out)
+        record = ship(name, spec, work, out if name in ships else rounds, (out, rounds))
         shown = {k: round(v, 4) for k, v in record["metrics"].items() if k.startswith("test")}
         print(
             f"{out / record['checkpoint']}: {record['epochs']} epochs, {record['train_seconds']} s; {shown}"

@@ -2,7 +2,9 @@
 
 Each model's JSON names a fresh seeded validation set (task, count, seed) and the metrics the
 model scored on it when it was made (``examples/train_shipped_models.py``). The test generates
-that set again with the simulated world, runs the planner, and compares.
+that set again with the simulated world, runs the planner, and compares. gmm_small is the
+GMM's DAgger round after gmm_small_round0: its follow-up demos start from the tables that
+gmm_small_round0 leaves, so its validation set is made with that planner again.
 """
 
 from __future__ import annotations
@@ -21,7 +23,8 @@ from tableclean.learning.planner_evaluation import summary_metrics
 from tableclean.sim.sweep_demos import SWEEP_SETTINGS, make_sweep_demos
 
 MODELS = Path(__file__).parents[1] / "models"
-SHIPPED = ("gmm_small", "ddmp")
+SHIPPED = ("gmm_small", "gmm_small_round0", "ddmp")
+TEACHER_OPTIONS = "--reverse-probability 0 --lentil-strokes 1 --followups 0.5 --table-only"
 
 
 def _record(name: str) -> dict[str, Any]:
@@ -34,7 +37,11 @@ def _validation_set(record: dict[str, Any], folder: Path) -> DemoDataset[Any]:
     if spec["task"] == "wipe":  # with the options the model's own set was made with
         count, seed = str(spec["count"]), str(spec["seed"])
         options = ["--task", "wipe", "--count", count, "--seed", seed, "--out", str(path)]
-        options += spec.get("generate_options", "").split()
+        extra = spec.get("generate_options", "").split()
+        if "--followup-planner" in extra:  # a planner shipped beside this one
+            at = extra.index("--followup-planner") + 1
+            extra[at] = str(MODELS / extra[at])
+        options += extra
         assert tableclean(["generate", *options, "--workers", "1", "--no-progress"]) == 0
         return DemoDataset(path, WipeDemo)
     with DatasetWriter(path, SweepDemo, settings=SWEEP_SETTINGS, seed=spec["seed"]) as writer:
@@ -56,14 +63,21 @@ def test_shipped_models_are_small_and_carry_their_settings() -> None:
         assert any(key.startswith("train_") for key in record["metrics"])
         assert any(key.startswith("test_") for key in record["metrics"])
     assert total < 8 * 2**20, f"the shipped models take {total / 2**20:.1f} MiB"
-    gmm = _record("gmm_small")
-    settings = gmm["dataset"]["settings"]  # a teacher with a habit, half the wipes follow-ups
-    assert settings["teacher"]["reverse_probability"] == 0.0 and settings["followup_fraction"] == 0.5
-    assert settings["teacher"]["lentil_strokes"] == 1  # and a lentil habit: one stroke
-    assert settings["table_only"]  # images as `clean` shows them to the planner
-    options = "--reverse-probability 0 --lentil-strokes 1 --followups 0.5 --table-only"
-    assert gmm["validation"]["generate_options"] == options
-    assert gmm["train_config"]["lr_drop_epochs"] > 0
+    for name in ("gmm_small_round0", "gmm_small"):
+        gmm = _record(name)
+        settings = gmm["dataset"]["settings"]  # a teacher with a habit, half the wipes follow-ups
+        assert settings["teacher"]["reverse_probability"] == 0.0 and settings["followup_fraction"] == 0.5
+        assert settings["teacher"]["lentil_strokes"] == 1  # and a lentil habit: one stroke
+        assert settings["table_only"]  # images as `clean` shows them to the planner
+        assert gmm["train_config"]["lr_drop_epochs"] > 0
+    assert _record("gmm_small_round0")["validation"]["generate_options"] == TEACHER_OPTIONS
+    # the DAgger round: its follow-ups start from 1 to 4 passes of the shipped round 0
+    dagger = _record("gmm_small")
+    options = f"{TEACHER_OPTIONS} --followup-passes 4 --followup-planner gmm_small_round0.pt"
+    assert dagger["validation"]["generate_options"] == options
+    round0 = load(MODELS / "gmm_small_round0.pt").weights_checksum()
+    assert dagger["dataset"]["settings"]["followup_planner"] == f"gmm weights sha256:{round0}"
+    assert dagger["dataset"]["settings"]["followup_passes"] == 4
     ddmp = _record("ddmp")["train_config"]
     assert ddmp["stage1_patches"] is not None  # stage 1 on inserted objects (paper 2 Fig. 5b)
     assert ddmp["stage_batches"][1:] == [100, 100]  # paper 2's batch of 100 data points
