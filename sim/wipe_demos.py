@@ -233,8 +233,11 @@ class WipeDemoSettings:
         """The settings as JSON values, with the generator's name and version and the errors used."""
         values = asdict(self)
         values["teacher"] = {k: list(v) if isinstance(v, tuple) else v for k, v in values["teacher"].items()}
+        # Settings at their defaults from before they existed are left out, so older sets resume.
         if values["followup_planner"] is None:
-            del values["followup_planner"]  # so that sets made before the setting still resume
+            del values["followup_planner"]
+        if values["teacher"]["lentil_shortfall"] == TeacherConfig().lentil_shortfall:
+            del values["teacher"]["lentil_shortfall"]
         return {
             "generator": GENERATOR,
             "generator_version": GENERATOR_VERSION,

@@ -102,6 +102,10 @@ class TeacherConfig:
         behind: the lentil drag starts with the sponge's leading edge this far behind the
             cluster [m], plus up to ``behind_spread`` more.
         behind_spread: the random extra at variability 1 [m].
+        lentil_shortfall: the lentil drag stops up to this much short of its end at random,
+            at variability 1 [m]. It only ever shortens the drag, so its mean (half of it)
+            is a bias that a planner regressing to the demos' mean learns; 0 is a teacher
+            who always drags to the end and still varies in everything else.
         two_stroke_probability: chance, at variability 1, that a narrow lentil cluster is
             dragged in two strokes (a cluster wider than the swath always is).
         lentil_strokes: most strokes in one lentil drag: 2, or 1 for a teacher with a habit
@@ -126,6 +130,7 @@ class TeacherConfig:
     reverse_probability: float = 0.5
     behind: float = 0.015
     behind_spread: float = 0.02
+    lentil_shortfall: float = 0.02
     two_stroke_probability: float = 0.3
     lentil_strokes: int = 2
 
@@ -139,6 +144,7 @@ class TeacherConfig:
             "overshoot_spread",
             "behind",
             "behind_spread",
+            "lentil_shortfall",
         )
         for name in positive + non_negative:
             value = float(getattr(self, name))
@@ -160,6 +166,10 @@ class TeacherConfig:
             )
         if not 0 <= self.extra_strokes <= 10:
             raise SimulationError(f"TeacherConfig.extra_strokes must be in [0, 10], got {self.extra_strokes}")
+        if self.lentil_shortfall > 0.1:
+            raise SimulationError(
+                f"TeacherConfig.lentil_shortfall must be at most 0.1 m, got {self.lentil_shortfall!r}"
+            )
         if self.lentil_strokes not in (1, 2):
             raise SimulationError(f"TeacherConfig.lentil_strokes must be 1 or 2, got {self.lentil_strokes!r}")
         for name in ("reverse_probability", "two_stroke_probability"):
@@ -392,7 +402,7 @@ def lentil_drag(
     band = reach_band(scene.arm)
     start = float(u.min()) - radius - config.sponge_depth / 2 - config.behind
     start -= rng.uniform(0.0, config.behind_spread * var)
-    shortfall = rng.uniform(0.0, 0.02 * var)
+    shortfall = rng.uniform(0.0, config.lentil_shortfall * var)
 
     def at(a: float, b: float) -> FloatArray:
         return c + a * e_u + b * e_v

@@ -314,7 +314,9 @@ def _generate(args: argparse.Namespace) -> int:
                 arm=args.arm,
                 table_height=args.table_height,
                 teacher=TeacherConfig(
-                    reverse_probability=args.reverse_probability, lentil_strokes=args.lentil_strokes
+                    reverse_probability=args.reverse_probability,
+                    lentil_strokes=args.lentil_strokes,
+                    lentil_shortfall=args.lentil_shortfall,
                 ),
                 followup_fraction=args.followups,
                 followup_passes=args.followup_passes,
@@ -645,6 +647,14 @@ def build_parser() -> argparse.ArgumentParser:
         default=TeacherConfig().lentil_strokes,
         help="most strokes in one lentil drag (default 2: a wide cluster, and at random a narrow one, "
         "in two side by side; 1: a teacher with a habit who always drags in one stroke)",
+    )
+    gen.add_argument(
+        "--lentil-shortfall",
+        type=float,
+        metavar="METRES",
+        default=TeacherConfig().lentil_shortfall,
+        help="a lentil drag stops up to this much short of its end at random (default 0.02; 0: a "
+        "teacher who always drags to the end, so the demos' mean is not short of it)",
     )
     gen.add_argument(
         "--table-only",

@@ -291,6 +291,12 @@ def test_a_followup_planner_is_named_in_the_settings_and_refused_unnamed(tmp_pat
     assert not (tmp_path / "x.h5").exists()
 
 
+def test_a_lentil_shortfall_is_recorded_where_it_is_not_the_default() -> None:
+    assert "lentil_shortfall" not in WipeDemoSettings().to_dict()["teacher"]  # older sets resume
+    to_end = WipeDemoSettings(teacher=TeacherConfig(lentil_shortfall=0.0))
+    assert to_end.to_dict()["teacher"]["lentil_shortfall"] == 0.0
+
+
 def test_table_only_images_are_black_off_the_table_and_unchanged_on_it(records: list[DemoRecord]) -> None:
     settings = WipeDemoSettings(table_only=True)
     masked_maker = WipeDemoMaker(settings, dataset_calibration(settings).G)

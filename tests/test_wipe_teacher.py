@@ -163,6 +163,27 @@ def test_a_teacher_with_a_lentil_habit_drags_in_one_stroke_that_still_gathers() 
         TeacherConfig(lentil_strokes=3)
 
 
+def test_a_teacher_without_a_lentil_shortfall_drags_to_the_end_and_varies_as_before() -> None:
+    """``lentil_shortfall=0``: the same random draws, but no drag stops short of its end (the
+    one-stroke teacher of the shipped models; a two-stroke loop may fit where it did not)."""
+    habit = TeacherConfig(lentil_strokes=1)
+    gained = []
+    for seed in range(12):
+        scene = random_lentil_scene(seed)
+        default = lentil_drag(scene, np.random.default_rng(seed), habit)
+        to_end = lentil_drag(scene, np.random.default_rng(seed), replace(habit, lentil_shortfall=0.0))
+        assert to_end.direction == default.direction and to_end.strokes == default.strokes
+        np.testing.assert_allclose(to_end.points[0], default.points[0], atol=2e-3)  # jitter aside
+        e_u = np.array([np.cos(default.direction), np.sin(default.direction)])
+        gained.append(float((to_end.points[-1] - default.points[-1]) @ e_u))
+    # the default stops 0 to 2 cm short (1 cm on average), less where the band clips both ends
+    assert min(gained) > -2e-3 and 4e-3 < float(np.mean(gained)) < 0.016, gained
+    with pytest.raises(SimulationError, match="lentil_shortfall"):
+        TeacherConfig(lentil_shortfall=-0.01)
+    with pytest.raises(SimulationError, match=r"lentil_shortfall must be at most 0\.1 m"):
+        TeacherConfig(lentil_shortfall=0.5)
+
+
 def _with_lentils(scene: TableScene, centers: np.ndarray) -> TableScene:
     lentils = scene.lentil_sets[0]
     return replace(scene, dirt=(LentilSet(tuple(map(tuple, centers)), lentils.radius, lentils.color),))
