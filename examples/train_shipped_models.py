@@ -60,6 +60,12 @@ TEACHER_OPTIONS = "--reverse-probability 0 --lentil-strokes 1 --followups 0.5 --
 #: stop short of the corner, and the lentils it leaves it never learned to reach.
 GMM_DAGGER_ROUNDS = 1
 QUICK_DAGGER_ROUNDS = 1
+#: The DAgger rounds' lentil teacher always drags to the end. Round 0's stops up to 2 cm short at
+#: random: a bias of 1 cm on average, which the planner's mean learned (its drags ended 0.8 cm
+#: farther from the corner than the baseline's). In the closed loop, the teacher that knows the
+#: true lentils leaves them 0.040 +- 0.025 m from the corner this way, 0.053 +- 0.043 m with the
+#: shortfall (seed-7 scenes). Round 0 only has to make the follow-ups' tables.
+DAGGER_TEACHER_OPTIONS = "--lentil-shortfall 0"
 
 
 def gmm_rounds(dagger_rounds: int) -> dict[str, str]:
@@ -67,7 +73,9 @@ def gmm_rounds(dagger_rounds: int) -> dict[str, str]:
     names = [f"gmm_small_round{k}" for k in range(dagger_rounds)] + ["gmm_small"]
     rounds = {names[0]: TEACHER_OPTIONS}
     for previous, name in itertools.pairwise(names):
-        rounds[name] = f"{TEACHER_OPTIONS} --followup-passes 4 --followup-planner {previous}.pt"
+        rounds[name] = (
+            f"{TEACHER_OPTIONS} {DAGGER_TEACHER_OPTIONS} --followup-passes 4 --followup-planner {previous}.pt"
+        )
     return rounds
 
 

@@ -4,7 +4,8 @@ Each model's JSON names a fresh seeded validation set (task, count, seed) and th
 model scored on it when it was made (``examples/train_shipped_models.py``). The test generates
 that set again with the simulated world, runs the planner, and compares. gmm_small is the
 GMM's DAgger round after gmm_small_round0: its follow-up demos start from the tables that
-gmm_small_round0 leaves, so its validation set is made with that planner again.
+gmm_small_round0 leaves, so its validation set is made with that planner again, and its
+lentil teacher always drags to the end (``--lentil-shortfall 0``).
 """
 
 from __future__ import annotations
@@ -73,8 +74,13 @@ def test_shipped_models_are_small_and_carry_their_settings() -> None:
     assert _record("gmm_small_round0")["validation"]["generate_options"] == TEACHER_OPTIONS
     # the DAgger round: its follow-ups start from 1 to 4 passes of the shipped round 0
     dagger = _record("gmm_small")
-    options = f"{TEACHER_OPTIONS} --followup-passes 4 --followup-planner gmm_small_round0.pt"
+    options = (
+        f"{TEACHER_OPTIONS} --lentil-shortfall 0 --followup-passes 4 --followup-planner gmm_small_round0.pt"
+    )
     assert dagger["validation"]["generate_options"] == options
+    # its lentil teacher always drags to the end; round 0's stopped up to 2 cm short at random
+    assert dagger["dataset"]["settings"]["teacher"]["lentil_shortfall"] == 0.0
+    assert "lentil_shortfall" not in _record("gmm_small_round0")["dataset"]["settings"]["teacher"]
     round0 = load(MODELS / "gmm_small_round0.pt").weights_checksum()
     assert dagger["dataset"]["settings"]["followup_planner"] == f"gmm weights sha256:{round0}"
     assert dagger["dataset"]["settings"]["followup_passes"] == 4
