@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import importlib.metadata
 from pathlib import Path
 
 import numpy as np
+import pinocchio as pin
 import pytest
 
 from tableclean.errors import TableCleanError, UnknownArmError, UnknownFrameError
@@ -104,6 +106,39 @@ def test_left_and_right_arms_mirror_each_other() -> None:
         p_right = right.tool_pose(q)[:3, 3]
         p_left = left.tool_pose(q * mirror_torso)[:3, 3]
         np.testing.assert_allclose(p_left, p_right * [1.0, -1.0, 1.0], atol=1e-6)
+
+
+def _example_robot_data_icub() -> pin.Model:
+    """Pinocchio's standard iCub (``example-robot-data``'s ``icub.urdf``), kinematics only."""
+    share = "cmeel.prefix/share/example-robot-data/robots/icub_description/robots/icub.urdf"
+    path = Path(str(importlib.metadata.distribution("example-robot-data").locate_file(share)))
+    assert path.is_file(), f"example-robot-data has no {share}"
+    return pin.buildModelFromUrdf(str(path))
+
+
+@pytest.mark.parametrize("arm", ["right", "left"])
+def test_arm_kinematics_and_limits_match_example_robot_data(arm: str) -> None:
+    """The torso-and-arm chain, root_link to the hand's DH frame, is the reference iCub's, at
+    random postures within the limits, and so are the limits. The reference prints pi/2 as
+    1.5708 (``UrdfEditor.snap_origin_angles``), a few 1e-6 rad per joint, so its hand lies
+    1.5e-5 rad and 5e-6 m off ours at most on these postures."""
+    model, reference = ICubArmModel(arm), _example_robot_data_icub()
+    data = reference.createData()
+    hand = f"{arm[0]}_hand_dh_frame"
+    at = [reference.idx_qs[reference.getJointId(name)] for name in model.joint_names]
+    np.testing.assert_allclose(reference.lowerPositionLimit[at], model.limits.lower, atol=1e-9)
+    np.testing.assert_allclose(reference.upperPositionLimit[at], model.limits.upper, atol=1e-9)
+    rng = np.random.default_rng(11)
+    for _ in range(50):
+        q = rng.uniform(model.limits.lower, model.limits.upper)
+        q_reference = pin.neutral(reference)
+        q_reference[at] = q
+        pin.framesForwardKinematics(reference, data, q_reference)
+        root = data.oMf[reference.getFrameId("root_link")]
+        expected = root.inverse() * data.oMf[reference.getFrameId(hand)]
+        pose = model.full.frame_pose(model.full_q(q), hand)
+        assert np.linalg.norm(pose[:3, 3] - expected.translation) < 1e-5
+        assert np.linalg.norm(pin.log3(pose[:3, :3].T @ expected.rotation)) < 5e-5
 
 
 def test_velocity_limits_are_real_not_the_urdf_placeholder() -> None:
