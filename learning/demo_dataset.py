@@ -101,6 +101,7 @@ import numpy as np
 import torch
 from numpy.typing import ArrayLike, NDArray
 from torch.utils.data import Dataset
+from tqdm import tqdm
 
 from tableclean.errors import (
     DatasetChecksumError,
@@ -979,6 +980,112 @@ class DemoDataset(Sequence[DemoT]):
         state["_handle"] = None
         state["_pid"] = -1
         return state
+
+
+# --------------------------------------------------------------------------- merge
+
+
+class MergeReport(NamedTuple):
+    """What :func:`merge_datasets` wrote.
+
+    Attributes:
+        path: the merged set.
+        num_demos: demos in it.
+        duplicates: demos of the sources left out because an earlier one had their checksum.
+        resumed_from: demos already in the file when the merge started (0 for a new file).
+        split: its train/test split: each demo in its source's.
+    """
+
+    path: Path
+    num_demos: int
+    duplicates: int
+    resumed_from: int
+    split: DemoSplit
+
+
+def merge_datasets(
+    out: str | os.PathLike[str],
+    sources: Sequence[str | os.PathLike[str]],
+    demo_type: type[DemoT],
+    *,
+    batch_size: int = 100,
+    progress: bool = False,
+) -> MergeReport:
+    """Write the demos of finalised ``sources``, in order, to one set, each distinct demo once.
+
+    This is DAgger's aggregation (Ross et al. 2011): the data of every round is kept, not
+    replaced. A demo whose checksum an earlier one has is left out, so the fresh demos that
+    rounds of one seed share appear once. A demo keeps its source's train or test split,
+    so no test demo of a source is trained on. The merged set's settings record each
+    source's file name, checksum, seed, demo count and settings; its seed is the first
+    source's. An interrupted merge resumes when run again with the same sources and ``out``.
+
+    Args:
+        out: the merged HDF5 file; not one of the sources.
+        sources: two or more finalised sets of the kind ``demo_type``.
+        demo_type: :class:`WipeDemo` or :class:`SweepDemo`.
+        batch_size: demos per atomic batch (each batch copies the file once).
+        progress: show a tqdm bar.
+
+    Raises:
+        DatasetError: fewer than two sources, ``out`` among them, a source of another kind,
+            an unfinalised or corrupt source, or ``out`` holding another merge.
+    """
+    out = Path(out)
+    paths = [Path(p) for p in sources]
+    if len(paths) < 2:
+        raise DatasetError(f"merge: expected two or more source sets, got {len(paths)}.")
+    if batch_size < 1:
+        raise LearningInputError(f"batch_size: expected at least 1, got {batch_size}.")
+    if out.exists() and any(p.exists() and p.samefile(out) for p in paths):
+        raise DatasetError(f"{out}: is one of the sources; write the merged set to another file.")
+    sets = [DemoDataset(p, demo_type, verify=False) for p in paths]
+    try:
+        records = []
+        for path, dataset in zip(paths, sets, strict=True):
+            if dataset._split is None:
+                raise DatasetError(
+                    f"{path}: has no train/test split yet; finish it (re-run `tableclean generate` on "
+                    "it) before merging."
+                )
+            records.append(
+                {
+                    "file": path.name,
+                    "checksum": dataset.checksum,
+                    "seed": dataset.seed,
+                    "num_demos": len(dataset),
+                    "settings": dataset.settings,
+                }
+            )
+        picked: list[tuple[int, int, bool]] = []  # (source, index, in test)
+        seen: set[str] = set()
+        for s, dataset in enumerate(sets):
+            test = set(dataset.split("test").tolist())
+            for i, checksum in enumerate(dataset._checksums):
+                if checksum not in seen:
+                    seen.add(checksum)
+                    picked.append((s, i, i in test))
+        total = sum(len(d) for d in sets)
+        with DatasetWriter(out, demo_type, settings={"merged": records}, seed=sets[0].seed) as writer:
+            start = writer.existing_count()
+            if start > len(picked):
+                raise DatasetError(f"{out}: holds {start} demos, more than the merge's {len(picked)}.")
+            with tqdm(
+                total=len(picked), initial=start, desc="merge", unit="demo", disable=not progress
+            ) as bar:
+                for first in range(start, len(picked), batch_size):
+                    batch = [sets[s][i] for s, i, _ in picked[first : first + batch_size]]
+                    writer.append_batch(batch)
+                    bar.update(len(batch))
+            test_indices = [k for k, (_, _, in_test) in enumerate(picked) if in_test]
+            train_indices = [k for k, (_, _, in_test) in enumerate(picked) if not in_test]
+            split = writer.finalise(
+                DemoSplit(np.array(train_indices, dtype=np.int64), np.array(test_indices, dtype=np.int64))
+            )
+    finally:
+        for dataset in sets:
+            dataset.close()
+    return MergeReport(out, len(picked), total - len(picked), start, split)
 
 
 # --------------------------------------------------------------------------- torch view

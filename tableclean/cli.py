@@ -10,6 +10,7 @@ Commands:
         with checkpoints, resume, metrics.csv and curves.png (``tableclean.learning.train``).
     generate: make a demonstration data set (iCub wipes, paper 1, or KUKA sweeps, paper 2),
         resumable, with a progress bar and worker processes.
+    merge: join data sets into one, each distinct demo once (DAgger's aggregation of rounds).
     evaluate-planner: measure a trained planner on a data set as the papers report it (paper 1
         MAE in cm with example plots; paper 2 Table I and the forcing terms of Fig. 9b).
     clean: paper 1's closed loop on the iCub, repetition after repetition with no human in the
@@ -50,6 +51,7 @@ from tableclean.demo import (
 from tableclean.errors import (
     CalibrationFileError,
     CheckpointError,
+    DatasetError,
     GenerationError,
     ImageFormatError,
     JointValueError,
@@ -361,6 +363,45 @@ def _generate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _merge(args: argparse.Namespace) -> int:
+    from tableclean.learning.demo_dataset import SweepDemo, WipeDemo, merge_datasets, read_kind
+
+    kinds = {path: read_kind(path) for path in args.sources}
+    if len(set(kinds.values())) > 1:
+        listed = ", ".join(f"{path} ({kind})" for path, kind in kinds.items())
+        raise DatasetError(f"the sets to merge must be of one kind, got {listed}")
+    kind = next(iter(kinds.values()))
+    try:
+        if kind == "wipe":
+            report = merge_datasets(args.out, args.sources, WipeDemo, progress=not args.no_progress)
+        else:
+            report = merge_datasets(args.out, args.sources, SweepDemo, progress=not args.no_progress)
+    except KeyboardInterrupt:
+        print(
+            f"tableclean merge: interrupted; {args.out} keeps every complete batch. "
+            "Run the same command again to resume.",
+            file=sys.stderr,
+        )
+        return 130
+    summary = {
+        "out": str(report.path),
+        "kind": kind,
+        "count": report.num_demos,
+        "duplicates": report.duplicates,
+        "resumed_from": report.resumed_from,
+        "train": len(report.split.train),
+        "test": len(report.split.test),
+    }
+    if args.json:
+        print(json.dumps(summary, indent=2))
+        return 0
+    print(
+        f"wrote {report.num_demos} {kind} demos of {len(args.sources)} sets to {report.path} "
+        f"({report.duplicates} duplicates left out); split {summary['train']} train / {summary['test']} test"
+    )
+    return 0
+
+
 def _teacher_spread(dataset: DemoDataset[WipeDemo], indices: np.ndarray) -> tuple[float, float]:
     """Teacher-to-teacher spread on a set's scenes: two fresh teacher samples per scene.
 
@@ -665,6 +706,20 @@ def build_parser() -> argparse.ArgumentParser:
     gen.add_argument("--no-progress", action="store_true", help="no progress bar")
     gen.add_argument("--json", action="store_true", help="print machine-readable JSON")
     gen.set_defaults(run=_generate)
+
+    merge = commands.add_parser(
+        "merge",
+        help="join data sets into one, each distinct demo once (DAgger's aggregation)",
+        description="Write the demos of two or more finalised sets of one kind, in order, to a new set. A "
+        "demo whose checksum an earlier one has is left out (the fresh demos two DAgger rounds of one seed "
+        "share), and each demo keeps its source's train or test split. The new set's settings record the "
+        "sources. Re-running on the same --out with the same sources resumes an interrupted merge.",
+    )
+    merge.add_argument("sources", nargs="+", metavar="SET", help="HDF5 sets of `tableclean generate`")
+    merge.add_argument("--out", required=True, help="the merged HDF5 file")
+    merge.add_argument("--no-progress", action="store_true", help="no progress bar")
+    merge.add_argument("--json", action="store_true", help="print machine-readable JSON")
+    merge.set_defaults(run=_merge)
 
     ev = commands.add_parser(
         "evaluate-planner",

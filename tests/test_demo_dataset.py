@@ -29,6 +29,7 @@ from tableclean.learning.demo_dataset import (
     WipeDemo,
     WipeSample,
     WipeTorchDataset,
+    merge_datasets,
     random_split,
     read_kind,
 )
@@ -395,3 +396,76 @@ def test_sweep_torch_view_yields_tensors_of_the_documented_shapes(tmp_path: Path
     assert batch.task_parameters.shape == (4, 2) and batch.object_px.shape == (4, 2)
     assert batch.forcing_terms.dtype == torch.float32
     torch.testing.assert_close(batch.object_px[2], torch.tensor([54.5, 94.5]))
+
+
+def write_set(path: Path, indices: range, split_seed: int) -> DemoDataset[WipeDemo]:
+    with DatasetWriter(path, WipeDemo, settings={**SETTINGS, "first": indices.start}, seed=7) as writer:
+        writer.append_batch([wipe_demo(i) for i in indices])
+        writer.finalise(SplitConfig(0.7, seed=split_seed))
+    return DemoDataset(path, WipeDemo)
+
+
+def test_merge_keeps_each_distinct_demo_once_in_its_source_split(tmp_path: Path) -> None:
+    first = write_set(tmp_path / "a.h5", range(0, 12), split_seed=3)
+    second = write_set(tmp_path / "b.h5", range(6, 18), split_seed=4)  # demos 6..11 in both
+    report = merge_datasets(tmp_path / "m.h5", [first.path, second.path], WipeDemo, batch_size=5)
+    assert (report.num_demos, report.duplicates, report.resumed_from) == (18, 6, 0)
+    merged = DemoDataset(tmp_path / "m.h5", WipeDemo)  # every checksum verified
+    assert len(merged) == 18 and merged.seed == 7
+    for k in range(18):
+        assert_wipe_equal(merged[k], wipe_demo(k))  # a's demos, then b's new ones, in order
+    in_test = set(first.split("test").tolist()) | {6 + i for i in second.split("test").tolist() if i >= 6}
+    assert set(merged.split("test").tolist()) == in_test
+    np.testing.assert_array_equal(report.split.test, merged.split("test"))
+    sources = merged.settings["merged"]
+    assert [s["file"] for s in sources] == ["a.h5", "b.h5"]
+    assert [s["checksum"] for s in sources] == [first.checksum, second.checksum]
+    assert [s["num_demos"] for s in sources] == [12, 12] and sources[1]["settings"]["first"] == 6
+
+
+def test_interrupted_merge_resumes_to_the_same_set(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    sources = [
+        write_set(tmp_path / "a.h5", range(0, 8), 3).path,
+        write_set(tmp_path / "b.h5", range(4, 12), 3).path,
+    ]
+    merge_datasets(tmp_path / "whole.h5", sources, WipeDemo, batch_size=3)
+    append = DatasetWriter.append_batch
+    calls = []
+
+    def interrupted(self: DatasetWriter[WipeDemo], demos: list[WipeDemo]) -> int:
+        calls.append(len(demos))
+        if len(calls) == 3:
+            raise KeyboardInterrupt
+        return append(self, demos)
+
+    monkeypatch.setattr(DatasetWriter, "append_batch", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        merge_datasets(tmp_path / "m.h5", sources, WipeDemo, batch_size=3)
+    monkeypatch.setattr(DatasetWriter, "append_batch", append)
+    assert len(DemoDataset(tmp_path / "m.h5", WipeDemo)) == 6
+    report = merge_datasets(tmp_path / "m.h5", sources, WipeDemo, batch_size=3)
+    assert (report.resumed_from, report.num_demos) == (6, 12)
+    whole = DemoDataset(tmp_path / "whole.h5", WipeDemo)
+    assert DemoDataset(tmp_path / "m.h5", WipeDemo).checksum == whole.checksum
+    with pytest.raises(DatasetError, match="other settings or seed"):  # other sources, same file
+        merge_datasets(tmp_path / "m.h5", sources[::-1], WipeDemo)
+
+
+def test_merge_refuses_bad_sources_with_what_to_do(tmp_path: Path) -> None:
+    a = write_set(tmp_path / "a.h5", range(0, 4), 3).path
+    with pytest.raises(DatasetError, match="two or more"):
+        merge_datasets(tmp_path / "m.h5", [a], WipeDemo)
+    with pytest.raises(DatasetError, match="is one of the sources"):
+        merge_datasets(a, [a, a], WipeDemo)
+    with DatasetWriter(tmp_path / "open.h5", WipeDemo, settings=SETTINGS, seed=7) as writer:
+        writer.append_batch([wipe_demo(0)])
+    with pytest.raises(DatasetError, match="no train/test split yet"):
+        merge_datasets(tmp_path / "m.h5", [a, tmp_path / "open.h5"], WipeDemo)
+    with DatasetWriter(tmp_path / "s.h5", SweepDemo, settings=SETTINGS, seed=7) as sweeps:
+        sweeps.append_batch([sweep_demo(0)])
+        sweeps.finalise()
+    with pytest.raises(DatasetError, match="expected a 'wipe' set"):
+        merge_datasets(tmp_path / "m.h5", [a, tmp_path / "s.h5"], WipeDemo)
+    with pytest.raises(DatasetError, match="no such file"):
+        merge_datasets(tmp_path / "m.h5", [a, tmp_path / "missing.h5"], WipeDemo)
+    assert not (tmp_path / "m.h5").exists()

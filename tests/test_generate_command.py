@@ -147,3 +147,47 @@ def test_an_unreachable_table_height_is_a_clear_error(
     assert main(["generate", "--count", "2", "--table-height", "0.4", "--out", str(out)]) == 2
     assert "table_height must be in" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_merge_aggregates_two_dagger_rounds_with_their_shared_fresh_demos_once(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    args = [
+        "generate",
+        "--count",
+        "6",
+        "--seed",
+        "2",
+        "--followups",
+        "0.5",
+        "--no-progress",
+        "--workers",
+        "1",
+    ]
+    first, second, merged = tmp_path / "round1.h5", tmp_path / "round2.h5", tmp_path / "both.h5"
+    assert main([*args, "--out", str(first)]) == 0
+    assert main([*args, "--out", str(second), "--followup-planner", str(DEFAULT_GMM_CHECKPOINT)]) == 0
+    capsys.readouterr()
+    assert main(["merge", str(first), str(second), "--out", str(merged), "--no-progress", "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    with DemoDataset(first, WipeDemo) as a, DemoDataset(second, WipeDemo) as b:
+        fresh = [i for i in range(6) if a[i].scene_json == b[i].scene_json]  # no earlier pass
+        assert 0 < len(fresh) < 6
+        followups = [b[i] for i in range(6) if i not in fresh]
+        with DemoDataset(merged, WipeDemo) as both:
+            assert [d.scene_json for d in both] == [
+                *(d.scene_json for d in a),
+                *(d.scene_json for d in followups),
+            ]
+            planners = [source["settings"].get("followup_planner") for source in both.settings["merged"]]
+            assert planners == [None, b.settings["followup_planner"]]
+    assert report["count"] == 12 - len(fresh) and report["duplicates"] == len(fresh)
+    assert report["train"] + report["test"] == report["count"]
+    sweeps = tmp_path / "s.h5"
+    assert main(["generate", "--task", "sweep", "--count", "1", "--out", str(sweeps), "--no-progress"]) == 0
+    capsys.readouterr()
+    assert main(["merge", str(first), str(sweeps), "--out", str(tmp_path / "x.h5")]) == 2
+    assert "must be of one kind" in capsys.readouterr().err
+    assert main(["merge", str(first), "--out", str(tmp_path / "x.h5")]) == 2
+    assert "two or more" in capsys.readouterr().err
+    assert not (tmp_path / "x.h5").exists()
