@@ -9,8 +9,8 @@ nothing robot-specific.
 - :class:`Dmp`, :func:`rollout`, :func:`rollout_torch`: paper 2, eqs. 1-2.
 - :class:`TpDmp`: paper 2, II-B, the teacher of the D-DMP.
 - :class:`DatasetWriter`, :class:`DemoDataset`: demonstration sets on disk (HDF5,
-  checksummed, resumable), with torch views :class:`WipeTorchDataset` and
-  :class:`SweepTorchDataset`.
+  checksummed, resumable), :func:`merge_datasets` (DAgger's aggregation), with torch views
+  :class:`WipeTorchDataset` and :class:`SweepTorchDataset`.
 - :class:`WipeAugmenter`, :class:`SweepAugmenter`: the papers' augmentations, on the fly.
 - :class:`GmmPlanner` (paper 1) and :class:`DdmpPlanner` (paper 2) behind one
   :class:`Planner` interface (:func:`load_planner`, ``plan``, ``plan_many``), and
@@ -35,6 +35,7 @@ from tableclean.learning.demo_dataset import (
     SweepTorchDataset,
     WipeDemo,
     WipeTorchDataset,
+    merge_datasets,
 )
 from tableclean.learning.dmp import (
     Dmp,
@@ -116,6 +117,7 @@ __all__ = [
     "kmeans_plusplus",
     "load_planner",
     "materialise",
+    "merge_datasets",
     "read_checkpoint",
     "rollout",
     "rollout_torch",
