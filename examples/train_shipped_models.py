@@ -3,7 +3,9 @@
 You will see each data set generated, each planner trained (``tableclean train``), then one
 line per model with its test metrics. The GMM is trained in DAgger rounds (see
 :data:`GMM_DAGGER_ROUNDS`): the follow-up demos of each round start from the tables the
-previous round's planner leaves, and the round before gmm_small ships beside it. Each model
+previous round's planner leaves, and a round trains on its set and the earlier rounds' (see
+:data:`AGGREGATED_FROM`). Every round ships, as each one's validation set is made with the round
+before it. Each model
 ships as a slim checkpoint (weights, configs and history; no optimiser state) beside a JSON
 with its configs, data-set settings, seed, training time, final train/test metrics
 (``planner_evaluation.summary_metrics``, stored images) and the metrics on a fresh seeded
@@ -58,14 +60,20 @@ TEACHER_OPTIONS = "--reverse-probability 0 --lentil-strokes 1 --followups 0.5 --
 #: demonstrates there; the fresh demos are round 0's. A planner trained on the teacher's passes
 #: alone meets tables in its own loop that no demo showed: its drags start inside the lentils and
 #: stop short of the corner, and the lentils it leaves it never learned to reach.
-GMM_DAGGER_ROUNDS = 1
-QUICK_DAGGER_ROUNDS = 1
+GMM_DAGGER_ROUNDS = 2
+QUICK_DAGGER_ROUNDS = 2
 #: The DAgger rounds' lentil teacher always drags to the end. Round 0's stops up to 2 cm short at
 #: random: a bias of 1 cm on average, which the planner's mean learned (its drags ended 0.8 cm
 #: farther from the corner than the baseline's). In the closed loop, the teacher that knows the
 #: true lentils leaves them 0.040 +- 0.025 m from the corner this way, 0.053 +- 0.043 m with the
 #: shortfall (seed-7 scenes). Round 0 only has to make the follow-ups' tables.
 DAGGER_TEACHER_OPTIONS = "--lentil-shortfall 0"
+#: DAgger aggregates: a round trains on its own set and the sets of the rounds before it, from this
+#: round on (``tableclean merge``, each distinct demo once: the fresh demos rounds share appear once).
+#: Round 0's set is left out, as its lentil teacher stops short. Trained on its own set alone, the
+#: second round wiped the marker better and dragged the lentils worse than the first (twice), as its
+#: follow-ups show only the tables the first round leaves.
+AGGREGATED_FROM = 1
 
 
 def gmm_rounds(dagger_rounds: int) -> dict[str, str]:
@@ -96,11 +104,18 @@ QUICK = {
 }
 
 
+def aggregated(dagger_rounds: int) -> dict[str, tuple[str, ...]]:
+    """GMM round -> the rounds whose sets it trains on, itself last, for the rounds that aggregate."""
+    names = list(gmm_rounds(dagger_rounds))
+    return {
+        name: tuple(names[AGGREGATED_FROM : k + 1]) for k, name in enumerate(names) if k > AGGREGATED_FROM
+    }
+
+
 def shipped(dagger_rounds: int) -> tuple[str, ...]:
-    """The models written to the model folder: the two planners, and the GMM round whose planner
-    made gmm_small's follow-ups (the test makes its validation set with it again). Earlier rounds
-    go to the work folder's models/."""
-    return ("gmm_small", f"gmm_small_round{dagger_rounds - 1}", "ddmp")
+    """The models written to the model folder: both planners and every GMM round, as the test makes
+    each round's validation set with the round before it again."""
+    return (*gmm_rounds(dagger_rounds), "ddmp")
 
 
 #: Object images for the D-DMP's stage 1: (count, scene seed); the scenes differ from the sets'.
@@ -169,23 +184,37 @@ def object_patches(count: int, seed: int, path: Path) -> Path:
     return path
 
 
+def data_path(work: Path, task: str, count: int, options: str, seed: int = SEED) -> Path:
+    """The set ``generate`` writes with these options, in ``work``."""
+    suffix = options.replace("--", "_").replace(" ", "").replace(".pt", "")  # the options in the file names
+    return work / f"{task}{count}{'' if seed == SEED else f'_seed{seed}'}{suffix}.h5"
+
+
 def ship(
     name: str,
-    spec: tuple[str, str, int, str, str],
+    specs: dict[str, tuple[str, str, int, str, str]],
+    sources: tuple[str, ...],
     work: Path,
     out: Path,
     models: tuple[Path, ...],
 ) -> dict:
     """Generate model ``name``'s data, train it (resumably), write its slim checkpoint and JSON to ``out``.
 
-    ``spec`` is its (planner, task, demos, train options, generate options); a follow-up
-    planner of the generate options is looked up in ``models``.
+    ``specs[name]`` is its (planner, task, demos, train options, generate options); a follow-up
+    planner of the generate options is looked up in ``models``. With ``sources`` (model
+    names, itself last) it trains on their sets merged (``tableclean merge``), made earlier.
     """
-    planner, task, count, options, extra = spec
-    suffix = extra.replace("--", "_").replace(" ", "").replace(".pt", "")  # the options in the file names
-    data = work / f"{task}{count}{suffix}.h5"
+    planner, task, count, options, extra = specs[name]
+    data = data_path(work, task, count, extra)
     run = work / "runs" / name
     generate(task, count, SEED, data, extra, models)
+    merge_command: list[str] = []
+    if sources:
+        merged = [data_path(work, *specs[source][1:3], specs[source][4]) for source in sources]
+        data = work / f"{name}_aggregated.h5"
+        merge_command = ["merge", *(str(path) for path in merged), "--out", str(data)]
+        if tableclean([*merge_command, "--no-progress"]) != 0:
+            raise SystemExit(f"merging the sets of {', '.join(sources)} failed")
     extra_args = extra.split()
     command = ["train", "--planner", planner, "--data", str(data), "--out", str(run), "--seed", str(SEED)]
     if planner == "ddmp":
@@ -200,7 +229,7 @@ def ship(
     demo_type: type[WipeDemo] | type[SweepDemo] = WipeDemo if task == "wipe" else SweepDemo
     dataset: DemoDataset[Any] = DemoDataset(data, demo_type)
     val_count, val_seed = VALIDATION["gmm_small" if name.startswith("gmm_small") else name]
-    val_data = work / f"{task}{val_count}_seed{val_seed}{suffix}.h5"
+    val_data = data_path(work, task, val_count, extra, val_seed)
     generate(task, val_count, val_seed, val_data, extra, models)
     history = payload["history"]
     record = {
@@ -208,7 +237,17 @@ def ship(
         "checkpoint": f"{name}.pt",
         "command": "python examples/train_shipped_models.py",
         "generate_command": " ".join(
-            ["tableclean", "generate", *arguments(task, count, SEED, data.name), *extra_args]
+            [
+                "tableclean",
+                "generate",
+                *arguments(task, count, SEED, data_path(work, task, count, extra).name),
+                *extra_args,
+            ]
+        ),
+        **(
+            {"merge_command": " ".join(["tableclean", *merge_command]).replace(f"{work}/", "")}
+            if merge_command
+            else {}
         ),
         "train_command": " ".join(
             ["tableclean", *command[:4], data.name, "--out", f"runs/{name}", *command[7:], *options.split()]
@@ -217,7 +256,7 @@ def ship(
         "train_config": json.loads(payload["train_config"]),
         "dataset": {
             "task": task,
-            "count": count,
+            "count": len(dataset),
             "seed": SEED,
             "train": len(dataset.split("train")),
             "test": len(dataset.split("test")),
@@ -258,11 +297,14 @@ def main() -> None:
     out.mkdir(parents=True, exist_ok=True)
     rounds = work / "models"  # the GMM rounds that do not ship
     rounds.mkdir(parents=True, exist_ok=True)
-    ships = shipped(QUICK_DAGGER_ROUNDS if args.quick else GMM_DAGGER_ROUNDS)
-    for name, spec in (QUICK if args.quick else FULL).items():
+    dagger_rounds = QUICK_DAGGER_ROUNDS if args.quick else GMM_DAGGER_ROUNDS
+    ships, merges = shipped(dagger_rounds), aggregated(dagger_rounds)
+    specs = QUICK if args.quick else FULL
+    for name in specs:
         if args.only and name != args.only:
             continue
-        record = ship(name, spec, work, out if name in ships else rounds, (out, rounds))
+        target = out if name in ships else rounds
+        record = ship(name, specs, merges.get(name, ()), work, target, (out, rounds))
         shown = {k: round(v, 4) for k, v in record["metrics"].items() if k.startswith("test")}
         print(
             f"{out / record['checkpoint']}: {record['epochs']} epochs, {record['train_seconds']} s; {shown}"

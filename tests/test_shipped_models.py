@@ -2,10 +2,12 @@
 
 Each model's JSON names a fresh seeded validation set (task, count, seed) and the metrics the
 model scored on it when it was made (``examples/train_shipped_models.py``). The test generates
-that set again with the simulated world, runs the planner, and compares. gmm_small is the
-GMM's DAgger round after gmm_small_round0: its follow-up demos start from the tables that
-gmm_small_round0 leaves, so its validation set is made with that planner again, and its
-lentil teacher always drags to the end (``--lentil-shortfall 0``).
+that set again with the simulated world, runs the planner, and compares. The GMM is trained in
+DAgger rounds: gmm_small_round0, gmm_small_round1, then gmm_small. A round's follow-up demos
+start from the tables the round before it leaves, so its validation set is made with that
+planner again, and after round 0 the lentil teacher always drags to the end
+(``--lentil-shortfall 0``). gmm_small trains on its set and round 1's, merged (DAgger's
+aggregation).
 """
 
 from __future__ import annotations
@@ -24,12 +26,18 @@ from tableclean.learning.planner_evaluation import summary_metrics
 from tableclean.sim.sweep_demos import SWEEP_SETTINGS, make_sweep_demos
 
 MODELS = Path(__file__).parents[1] / "models"
-SHIPPED = ("gmm_small", "gmm_small_round0", "ddmp")
+SHIPPED = ("gmm_small", "gmm_small_round0", "gmm_small_round1", "ddmp")
 TEACHER_OPTIONS = "--reverse-probability 0 --lentil-strokes 1 --followups 0.5 --table-only"
 
 
 def _record(name: str) -> dict[str, Any]:
     return dict(json.loads((MODELS / f"{name}.json").read_text()))
+
+
+def _generator_settings(record: dict[str, Any]) -> list[dict[str, Any]]:
+    """The ``generate`` settings of the model's set: one, or each merged set's."""
+    settings = record["dataset"]["settings"]
+    return [source["settings"] for source in settings["merged"]] if "merged" in settings else [settings]
 
 
 def _validation_set(record: dict[str, Any], folder: Path) -> DemoDataset[Any]:
@@ -63,27 +71,36 @@ def test_shipped_models_are_small_and_carry_their_settings() -> None:
         assert {"task", "count", "seed", "checksum", "settings", "train", "test"} <= set(record["dataset"])
         assert any(key.startswith("train_") for key in record["metrics"])
         assert any(key.startswith("test_") for key in record["metrics"])
-    assert total < 8 * 2**20, f"the shipped models take {total / 2**20:.1f} MiB"
-    for name in ("gmm_small_round0", "gmm_small"):
+    assert total < 9 * 2**20, f"the shipped models take {total / 2**20:.1f} MiB"
+    for name in ("gmm_small_round0", "gmm_small_round1", "gmm_small"):
         gmm = _record(name)
-        settings = gmm["dataset"]["settings"]  # a teacher with a habit, half the wipes follow-ups
-        assert settings["teacher"]["reverse_probability"] == 0.0 and settings["followup_fraction"] == 0.5
-        assert settings["teacher"]["lentil_strokes"] == 1  # and a lentil habit: one stroke
-        assert settings["table_only"]  # images as `clean` shows them to the planner
+        for settings in _generator_settings(gmm):  # a teacher with a habit, half the wipes follow-ups
+            assert settings["teacher"]["reverse_probability"] == 0.0 and settings["followup_fraction"] == 0.5
+            assert settings["teacher"]["lentil_strokes"] == 1  # and a lentil habit: one stroke
+            assert settings["table_only"]  # images as `clean` shows them to the planner
         assert gmm["train_config"]["lr_drop_epochs"] > 0
     assert _record("gmm_small_round0")["validation"]["generate_options"] == TEACHER_OPTIONS
-    # the DAgger round: its follow-ups start from 1 to 4 passes of the shipped round 0
-    dagger = _record("gmm_small")
-    options = (
-        f"{TEACHER_OPTIONS} --lentil-shortfall 0 --followup-passes 4 --followup-planner gmm_small_round0.pt"
-    )
-    assert dagger["validation"]["generate_options"] == options
-    # its lentil teacher always drags to the end; round 0's stopped up to 2 cm short at random
-    assert dagger["dataset"]["settings"]["teacher"]["lentil_shortfall"] == 0.0
     assert "lentil_shortfall" not in _record("gmm_small_round0")["dataset"]["settings"]["teacher"]
-    round0 = load(MODELS / "gmm_small_round0.pt").weights_checksum()
-    assert dagger["dataset"]["settings"]["followup_planner"] == f"gmm weights sha256:{round0}"
-    assert dagger["dataset"]["settings"]["followup_passes"] == 4
+    # the DAgger rounds: a round's follow-ups start from 1 to 4 passes of the round before it
+    planners = {}
+    for earlier, name in (("gmm_small_round0", "gmm_small_round1"), ("gmm_small_round1", "gmm_small")):
+        record = _record(name)
+        options = (
+            f"{TEACHER_OPTIONS} --lentil-shortfall 0 --followup-passes 4 --followup-planner {earlier}.pt"
+        )
+        assert record["validation"]["generate_options"] == options
+        own = _generator_settings(record)[-1]
+        # its lentil teacher always drags to the end; round 0's stopped up to 2 cm short at random
+        assert own["teacher"]["lentil_shortfall"] == 0.0 and own["followup_passes"] == 4
+        planners[name] = f"gmm weights sha256:{load(MODELS / f'{earlier}.pt').weights_checksum()}"
+        assert own["followup_planner"] == planners[name]
+    # gmm_small aggregates: round 1's set, then its own, each distinct demo once
+    merged = _record("gmm_small")
+    sources = merged["dataset"]["settings"]["merged"]
+    assert [source["settings"]["followup_planner"] for source in sources] == list(planners.values())
+    assert sources[0]["checksum"] == _record("gmm_small_round1")["dataset"]["checksum"]
+    assert max(source["num_demos"] for source in sources) < merged["dataset"]["count"] < 2 * 659
+    assert merged["merge_command"].startswith("tableclean merge ")
     ddmp = _record("ddmp")["train_config"]
     assert ddmp["stage1_patches"] is not None  # stage 1 on inserted objects (paper 2 Fig. 5b)
     assert ddmp["stage_batches"][1:] == [100, 100]  # paper 2's batch of 100 data points
