@@ -13,7 +13,7 @@ validation set that ``tests/test_shipped_models.py`` regenerates and checks. Dat
 to ``--work``; a rerun resumes them. The D-DMP's stage 1 inserts object images cut from
 marker-free renders of fresh scenes (paper 2 Fig. 5b, ``objects.npz``).
 
-    python examples/train_shipped_models.py            # models/ (about 45 min per GMM round on 2 cores)
+    python examples/train_shipped_models.py            # models/ (40-60 min per GMM round on 2 cores)
     python examples/train_shipped_models.py --quick    # tiny sets, 1 epoch, into out/quick_models
 """
 
