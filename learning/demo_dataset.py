@@ -1015,10 +1015,11 @@ def merge_datasets(
 
     This is DAgger's aggregation (Ross et al. 2011): the data of every round is kept, not
     replaced. A demo whose checksum an earlier one has is left out, so the fresh demos that
-    rounds of one seed share appear once. A demo keeps its source's train or test split,
-    so no test demo of a source is trained on. The merged set's settings record each
-    source's file name, checksum, seed, demo count and settings; its seed is the first
-    source's. An interrupted merge resumes when run again with the same sources and ``out``.
+    rounds of one seed share appear once. A demo keeps its train or test split in the first
+    source that holds it; sources of one seed and count (DAgger's rounds) are split alike,
+    so then no test demo of any source lands in the train split. The merged set's settings
+    record each source's file name, checksum, seed, demo count and settings; its seed is the
+    first source's. An interrupted merge resumes when run again with the same sources and ``out``.
 
     Args:
         out: the merged HDF5 file; not one of the sources.

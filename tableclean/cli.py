@@ -712,8 +712,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="join data sets into one, each distinct demo once (DAgger's aggregation)",
         description="Write the demos of two or more finalised sets of one kind, in order, to a new set. A "
         "demo whose checksum an earlier one has is left out (the fresh demos two DAgger rounds of one seed "
-        "share), and each demo keeps its source's train or test split. The new set's settings record the "
-        "sources. Re-running on the same --out with the same sources resumes an interrupted merge.",
+        "share), and each demo keeps its train or test split in the first set that holds it. The new set's "
+        "settings record the sources. Re-running on the same --out with the same sources resumes an "
+        "interrupted merge.",
     )
     merge.add_argument("sources", nargs="+", metavar="SET", help="HDF5 sets of `tableclean generate`")
     merge.add_argument("--out", required=True, help="the merged HDF5 file")
