@@ -916,6 +916,11 @@ class DemoDataset(Sequence[DemoT]):
     def __len__(self) -> int:
         return self._count
 
+    def _demo_tasks(self) -> list[str]:
+        """Each wipe demo's task attribute, read without its arrays."""
+        data = self._file()["data"]
+        return [str(data[_demo_name(i)].attrs["task"]) for i in range(self._count)]
+
     def __getitem__(self, index: int) -> DemoT:  # type: ignore[override]
         if not -self._count <= index < self._count:
             raise IndexError(f"demo index {index} out of range for {self._count} demos")
@@ -994,6 +999,7 @@ class MergeReport(NamedTuple):
         duplicates: demos of the sources left out because an earlier one had their checksum.
         resumed_from: demos already in the file when the merge started (0 for a new file).
         split: its train/test split: each demo in its source's.
+        filtered: demos of the sources left out by the task filters.
     """
 
     path: Path
@@ -1001,6 +1007,7 @@ class MergeReport(NamedTuple):
     duplicates: int
     resumed_from: int
     split: DemoSplit
+    filtered: int = 0
 
 
 def merge_datasets(
@@ -1008,6 +1015,7 @@ def merge_datasets(
     sources: Sequence[str | os.PathLike[str]],
     demo_type: type[DemoT],
     *,
+    tasks: Sequence[Sequence[str] | None] | None = None,
     batch_size: int = 100,
     progress: bool = False,
 ) -> MergeReport:
@@ -1025,12 +1033,18 @@ def merge_datasets(
         out: the merged HDF5 file; not one of the sources.
         sources: two or more finalised sets of the kind ``demo_type``.
         demo_type: :class:`WipeDemo` or :class:`SweepDemo`.
+        tasks: for wipe sets, one entry per source: the tasks (``"wipe-marker"``,
+            ``"wipe-lentils"``) whose demos it gives, or None for all of them (the default
+            for every source). A round whose marker teacher changed can give only its
+            lentil demos this way. The merged settings record each filter.
         batch_size: demos per atomic batch (each batch copies the file once).
         progress: show a tqdm bar.
 
     Raises:
         DatasetError: fewer than two sources, ``out`` among them, a source of another kind,
             an unfinalised or corrupt source, or ``out`` holding another merge.
+        LearningInputError: ``tasks`` not one entry per source, an unknown task, or a task
+            filter on sweep sets.
     """
     out = Path(out)
     paths = [Path(p) for p in sources]
@@ -1038,32 +1052,39 @@ def merge_datasets(
         raise DatasetError(f"merge: expected two or more source sets, got {len(paths)}.")
     if batch_size < 1:
         raise LearningInputError(f"batch_size: expected at least 1, got {batch_size}.")
+    keep = _task_filters(paths, tasks, demo_type)
     if out.exists() and any(p.exists() and p.samefile(out) for p in paths):
         raise DatasetError(f"{out}: is one of the sources; write the merged set to another file.")
     sets = [DemoDataset(p, demo_type, verify=False) for p in paths]
     try:
-        records = []
+        records: list[dict[str, Any]] = []
         for path, dataset in zip(paths, sets, strict=True):
             if dataset._split is None:
                 raise DatasetError(
                     f"{path}: has no train/test split yet; finish it (re-run `tableclean generate` on "
                     "it) before merging."
                 )
-            records.append(
-                {
-                    "file": path.name,
-                    "checksum": dataset.checksum,
-                    "seed": dataset.seed,
-                    "num_demos": len(dataset),
-                    "settings": dataset.settings,
-                }
-            )
+            record = {
+                "file": path.name,
+                "checksum": dataset.checksum,
+                "seed": dataset.seed,
+                "num_demos": len(dataset),
+                "settings": dataset.settings,
+            }
+            if keep[len(records)] is not None:
+                record["tasks"] = sorted(keep[len(records)] or ())
+            records.append(record)
         picked: list[tuple[int, int, bool]] = []  # (source, index, in test)
         seen: set[str] = set()
+        left_out = 0
         for s, dataset in enumerate(sets):
             test = set(dataset.split("test").tolist())
+            wanted = keep[s]
+            demo_tasks = dataset._demo_tasks() if wanted is not None else None
             for i, checksum in enumerate(dataset._checksums):
-                if checksum not in seen:
+                if wanted is not None and demo_tasks is not None and demo_tasks[i] not in wanted:
+                    left_out += 1
+                elif checksum not in seen:
                     seen.add(checksum)
                     picked.append((s, i, i in test))
         total = sum(len(d) for d in sets)
@@ -1086,7 +1107,31 @@ def merge_datasets(
     finally:
         for dataset in sets:
             dataset.close()
-    return MergeReport(out, len(picked), total - len(picked), start, split)
+    return MergeReport(out, len(picked), total - left_out - len(picked), start, split, left_out)
+
+
+def _task_filters(
+    paths: Sequence[Path], tasks: Sequence[Sequence[str] | None] | None, demo_type: type[Demo]
+) -> list[frozenset[str] | None]:
+    """The checked per-source task filters of :func:`merge_datasets` (None: every demo)."""
+    if tasks is None:
+        return [None] * len(paths)
+    if len(tasks) != len(paths):
+        raise LearningInputError(f"tasks: expected one entry per source ({len(paths)}), got {len(tasks)}.")
+    filters: list[frozenset[str] | None] = []
+    for path, wanted in zip(paths, tasks, strict=True):
+        if wanted is None:
+            filters.append(None)
+            continue
+        if demo_type is not WipeDemo:
+            raise LearningInputError(f"{path}: a task filter is for wipe sets; sweep demos have no task.")
+        unknown = sorted(set(wanted) - set(WIPE_TASKS))
+        if unknown or not wanted:
+            raise LearningInputError(
+                f"{path}: tasks to keep must be some of {', '.join(WIPE_TASKS)}; got {list(wanted)}."
+            )
+        filters.append(frozenset(wanted))
+    return filters
 
 
 # --------------------------------------------------------------------------- torch view

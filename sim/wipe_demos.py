@@ -238,6 +238,8 @@ class WipeDemoSettings:
             del values["followup_planner"]
         if values["teacher"]["lentil_shortfall"] == TeacherConfig().lentil_shortfall:
             del values["teacher"]["lentil_shortfall"]
+        if not values["teacher"]["fixed_axis_sign"]:
+            del values["teacher"]["fixed_axis_sign"]
         return {
             "generator": GENERATOR,
             "generator_version": GENERATOR_VERSION,

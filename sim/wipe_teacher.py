@@ -112,6 +112,12 @@ class TeacherConfig:
             who always drags in one stroke, the swath of the cluster that holds the most (a
             planner that regresses to the demos' mean can follow it; one of one-stroke and
             two-stroke drags at random averages into neither).
+        fixed_axis_sign: point the stain's long axis to +x of frame O before the random
+            spread, so every wipe starts at the stain's end of lesser x (the reverse draw
+            aside). False (default) keeps the sign the SVD gives, which the stain's shape does
+            not decide: across scenes it starts at either end, as if at random, and a planner
+            that regresses to the demos' mean averages the two into a short stroke at the
+            stain's centre.
     """
 
     variability: float = 1.0
@@ -133,6 +139,7 @@ class TeacherConfig:
     lentil_shortfall: float = 0.02
     two_stroke_probability: float = 0.3
     lentil_strokes: int = 2
+    fixed_axis_sign: bool = False
 
     def __post_init__(self) -> None:
         positive = ("sponge_width", "sponge_depth", "corner_radius", "jitter_smoothing")
@@ -272,8 +279,9 @@ def marker_wipe(
 ) -> TeacherPath:
     """Back-and-forth strokes that cover the scene's marker stain.
 
-    The stain's long axis (the principal axis of all stroke vertices) plus a random
-    angle (``direction_spread``) gives the stroke axis u; across it (v) the strokes
+    The stain's long axis (the principal axis of all stroke vertices, pointed to +x
+    with ``config.fixed_axis_sign``) plus a random angle (``direction_spread``) gives
+    the stroke axis u; across it (v) the strokes
     are spaced by swath x (1 - overlap), the outer ones a quarter swath inside the
     stain's edges, so the swath covers the edge. Each stroke spans the stain along u
     plus the overshoot at both ends; the hand turns at the ends (rounded corners).
@@ -297,7 +305,8 @@ def marker_wipe(
     pad = max(s.width for s in scene.strokes) / 2
     centre = 0.5 * (pts.min(axis=0) + pts.max(axis=0))
     _, _, vt = np.linalg.svd(pts - pts.mean(axis=0), full_matrices=False)
-    angle = math.atan2(vt[0, 1], vt[0, 0]) + rng.normal(0.0, config.direction_spread * var)
+    axis = -vt[0] if config.fixed_axis_sign and vt[0, 0] < 0 else vt[0]
+    angle = math.atan2(axis[1], axis[0]) + rng.normal(0.0, config.direction_spread * var)
     if rng.random() < config.reverse_probability * min(var, 1.0):
         angle += math.pi  # start from the other end
     e_u, e_v = _axes(angle)

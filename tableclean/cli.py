@@ -319,6 +319,7 @@ def _generate(args: argparse.Namespace) -> int:
                     reverse_probability=args.reverse_probability,
                     lentil_strokes=args.lentil_strokes,
                     lentil_shortfall=args.lentil_shortfall,
+                    fixed_axis_sign=args.fixed_axis_sign,
                 ),
                 followup_fraction=args.followups,
                 followup_passes=args.followup_passes,
@@ -371,11 +372,16 @@ def _merge(args: argparse.Namespace) -> int:
         listed = ", ".join(f"{path} ({kind})" for path, kind in kinds.items())
         raise DatasetError(f"the sets to merge must be of one kind, got {listed}")
     kind = next(iter(kinds.values()))
+    tasks = _merge_task_filters(args.sources, args.keep_task or [])
     try:
         if kind == "wipe":
-            report = merge_datasets(args.out, args.sources, WipeDemo, progress=not args.no_progress)
+            report = merge_datasets(
+                args.out, args.sources, WipeDemo, tasks=tasks, progress=not args.no_progress
+            )
         else:
-            report = merge_datasets(args.out, args.sources, SweepDemo, progress=not args.no_progress)
+            report = merge_datasets(
+                args.out, args.sources, SweepDemo, tasks=tasks, progress=not args.no_progress
+            )
     except KeyboardInterrupt:
         print(
             f"tableclean merge: interrupted; {args.out} keeps every complete batch. "
@@ -388,6 +394,7 @@ def _merge(args: argparse.Namespace) -> int:
         "kind": kind,
         "count": report.num_demos,
         "duplicates": report.duplicates,
+        "filtered": report.filtered,
         "resumed_from": report.resumed_from,
         "train": len(report.split.train),
         "test": len(report.split.test),
@@ -395,11 +402,29 @@ def _merge(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(summary, indent=2))
         return 0
+    filtered = f", {report.filtered} of other tasks" if report.filtered else ""
     print(
         f"wrote {report.num_demos} {kind} demos of {len(args.sources)} sets to {report.path} "
-        f"({report.duplicates} duplicates left out); split {summary['train']} train / {summary['test']} test"
+        f"({report.duplicates} duplicates{filtered} left out); split {summary['train']} train / "
+        f"{summary['test']} test"
     )
     return 0
+
+
+def _merge_task_filters(sources: list[str], keep: list[list[str]]) -> list[list[str] | None] | None:
+    """``merge --keep-task SET TASK`` pairs as one task list per source (None: all its demos)."""
+    if not keep:
+        return None
+    tasks: list[list[str] | None] = [None] * len(sources)
+    for source, task in keep:
+        if source not in sources:
+            raise DatasetError(
+                f"--keep-task {source} {task}: {source} is not one of the sets to merge; name it as it is "
+                f"listed ({', '.join(sources)})"
+            )
+        index = sources.index(source)
+        tasks[index] = [*(tasks[index] or []), task]
+    return tasks
 
 
 def _teacher_spread(dataset: DemoDataset[WipeDemo], indices: np.ndarray) -> tuple[float, float]:
@@ -698,6 +723,13 @@ def build_parser() -> argparse.ArgumentParser:
         "teacher who always drags to the end, so the demos' mean is not short of it)",
     )
     gen.add_argument(
+        "--fixed-axis-sign",
+        action="store_true",
+        help="the wipe teacher's strokes run along the stain's long axis pointed to +x, so every wipe "
+        "starts at the stain's end of lesser x (default: the sign the SVD gives, which across scenes "
+        "picks either end as if at random)",
+    )
+    gen.add_argument(
         "--table-only",
         action="store_true",
         help="store the wipes' virtual images with the pixels off the table black, as `clean` shows "
@@ -718,6 +750,14 @@ def build_parser() -> argparse.ArgumentParser:
     )
     merge.add_argument("sources", nargs="+", metavar="SET", help="HDF5 sets of `tableclean generate`")
     merge.add_argument("--out", required=True, help="the merged HDF5 file")
+    merge.add_argument(
+        "--keep-task",
+        nargs=2,
+        action="append",
+        metavar=("SET", "TASK"),
+        help="take only the demos of TASK (wipe-marker or wipe-lentils) from the wipe set SET, one of the "
+        "sets listed; repeat it for more tasks or sets (default: every demo of every set)",
+    )
     merge.add_argument("--no-progress", action="store_true", help="no progress bar")
     merge.add_argument("--json", action="store_true", help="print machine-readable JSON")
     merge.set_defaults(run=_merge)

@@ -423,6 +423,34 @@ def test_merge_keeps_each_distinct_demo_once_in_its_source_split(tmp_path: Path)
     assert [s["num_demos"] for s in sources] == [12, 12] and sources[1]["settings"]["first"] == 6
 
 
+def test_merge_takes_only_the_kept_tasks_of_a_filtered_source(tmp_path: Path) -> None:
+    first = write_set(tmp_path / "a.h5", range(0, 12), split_seed=3)  # even demos marker, odd lentils
+    second = write_set(tmp_path / "b.h5", range(6, 18), split_seed=4)
+    report = merge_datasets(
+        tmp_path / "m.h5", [first.path, second.path], WipeDemo, tasks=[("wipe-lentils",), None], batch_size=5
+    )
+    # a gives its 6 lentil demos (1, 3, .., 11); b all its 12, of which 7, 9, 11 are a's already
+    assert (report.num_demos, report.duplicates, report.filtered) == (15, 3, 6)
+    merged = DemoDataset(tmp_path / "m.h5", WipeDemo)
+    expected = [*range(1, 12, 2), 6, 8, 10, *range(12, 18)]
+    for k, index in enumerate(expected):
+        assert_wipe_equal(merged[k], wipe_demo(index))
+    sources = merged.settings["merged"]
+    assert sources[0]["tasks"] == ["wipe-lentils"] and "tasks" not in sources[1]
+    whole = merge_datasets(tmp_path / "w.h5", [first.path, second.path], WipeDemo)
+    assert whole.filtered == 0 and DemoDataset(tmp_path / "w.h5", WipeDemo).checksum != merged.checksum
+    with pytest.raises(DatasetError, match="other settings or seed"):  # another filter, same file
+        merge_datasets(tmp_path / "m.h5", [first.path, second.path], WipeDemo)
+    for tasks, message in (
+        ([None], "one entry per source"),
+        ([("wipe-crumbs",), None], "wipe-marker, wipe-lentils"),
+        ([(), None], "tasks to keep must be"),
+    ):
+        with pytest.raises(LearningInputError, match=message):
+            merge_datasets(tmp_path / "bad.h5", [first.path, second.path], WipeDemo, tasks=tasks)
+    assert not (tmp_path / "bad.h5").exists()
+
+
 def test_interrupted_merge_resumes_to_the_same_set(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     sources = [
         write_set(tmp_path / "a.h5", range(0, 8), 3).path,

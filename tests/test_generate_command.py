@@ -58,7 +58,7 @@ def test_generate_with_followups_a_habitual_teacher_and_table_only_images_record
     out = tmp_path / "f.h5"
     args = ["generate", "--task", "wipe-marker", "--count", "2", "--out", str(out), "--workers", "1"]
     options = ["--followups", "1", "--followup-passes", "3", "--reverse-probability", "0", "--table-only"]
-    options += ["--lentil-strokes", "1", "--lentil-shortfall", "0"]
+    options += ["--lentil-strokes", "1", "--lentil-shortfall", "0", "--fixed-axis-sign"]
     assert main([*args, *options, "--no-progress"]) == 0
     with DemoDataset(out, WipeDemo) as dataset:
         assert dataset.settings["followup_fraction"] == 1.0 and dataset.settings["followup_passes"] == 3
@@ -66,6 +66,7 @@ def test_generate_with_followups_a_habitual_teacher_and_table_only_images_record
         assert dataset.settings["teacher"]["reverse_probability"] == 0.0 and dataset.settings["table_only"]
         assert dataset.settings["teacher"]["lentil_strokes"] == 1
         assert dataset.settings["teacher"]["lentil_shortfall"] == 0.0
+        assert dataset.settings["teacher"]["fixed_axis_sign"] is True
     capsys.readouterr()
     assert main([*args, "--lentil-shortfall", "-0.01", "--no-progress"]) == 2
     assert "TeacherConfig.lentil_shortfall must be finite and >= 0" in capsys.readouterr().err
@@ -190,4 +191,49 @@ def test_merge_aggregates_two_dagger_rounds_with_their_shared_fresh_demos_once(
     assert "must be of one kind" in capsys.readouterr().err
     assert main(["merge", str(first), "--out", str(tmp_path / "x.h5")]) == 2
     assert "two or more" in capsys.readouterr().err
+    lentils_of_first = ["--keep-task", str(first), "wipe-lentils"]
+    assert (
+        main(
+            [
+                "merge",
+                str(first),
+                str(second),
+                "--out",
+                str(tmp_path / "x.h5"),
+                *lentils_of_first[:2],
+                "wipe-crumbs",
+            ]
+        )
+        == 2
+    )
+    assert "tasks to keep must be some of wipe-marker, wipe-lentils" in capsys.readouterr().err
+    assert (
+        main(
+            [
+                "merge",
+                str(first),
+                str(second),
+                "--out",
+                str(tmp_path / "x.h5"),
+                "--keep-task",
+                "y.h5",
+                "wipe-lentils",
+            ]
+        )
+        == 2
+    )
+    assert "y.h5 is not one of the sets to merge" in capsys.readouterr().err
     assert not (tmp_path / "x.h5").exists()
+    filtered = tmp_path / "filtered.h5"
+    assert main(["merge", str(first), str(second), "--out", str(filtered), *lentils_of_first, "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    with (
+        DemoDataset(first, WipeDemo) as a,
+        DemoDataset(second, WipeDemo) as b,
+        DemoDataset(filtered, WipeDemo) as f,
+    ):
+        kept = [d.scene_json for d in a if d.task == "wipe-lentils"]
+        kept += [d.scene_json for d in b if d.scene_json not in kept]
+        assert [d.scene_json for d in f] == kept
+        assert report["filtered"] == sum(d.task == "wipe-marker" for d in a) and report["count"] == len(kept)
+        assert f.settings["merged"][0]["tasks"] == ["wipe-lentils"]

@@ -297,6 +297,13 @@ def test_a_lentil_shortfall_is_recorded_where_it_is_not_the_default() -> None:
     assert to_end.to_dict()["teacher"]["lentil_shortfall"] == 0.0
 
 
+def test_a_fixed_axis_sign_is_recorded_only_when_on() -> None:
+    assert "fixed_axis_sign" not in WipeDemoSettings().to_dict()["teacher"]  # older sets resume
+    assert WipeDemoSettings(teacher=TeacherConfig(fixed_axis_sign=True)).to_dict()["teacher"][
+        "fixed_axis_sign"
+    ]
+
+
 def test_table_only_images_are_black_off_the_table_and_unchanged_on_it(records: list[DemoRecord]) -> None:
     settings = WipeDemoSettings(table_only=True)
     masked_maker = WipeDemoMaker(settings, dataset_calibration(settings).G)

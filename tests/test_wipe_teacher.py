@@ -77,6 +77,36 @@ def test_the_mean_of_a_habitual_teachers_wipes_still_cleans_and_the_mean_of_rand
     assert habitual < 15.0 and varied > habitual + 10.0, f"m1 {varied:.1f} % vs {habitual:.1f} %"
 
 
+def test_a_fixed_axis_sign_points_every_stroke_axis_to_plus_x() -> None:
+    """The SVD's sign of the stain's long axis is not the shape's: without ``fixed_axis_sign``
+    the habitual teacher's stroke axis points to -x on some scenes and +x on others, so its
+    wipes start at either end and similar images get opposite paths. With it, every axis
+    points to +x (a wipe starts at the stain's end of lesser x); where the SVD agreed, it is
+    the very same demonstration, elsewhere the same strokes in another order."""
+    nominal = TeacherConfig(variability=0.0, reverse_probability=0.0)
+    fixed = replace(nominal, fixed_axis_sign=True)
+    minus_x = 0
+    for seed in range(24):
+        scene = random_marker_scene(seed)
+        default = marker_wipe(scene, np.random.default_rng(seed), nominal)
+        path = marker_wipe(scene, np.random.default_rng(seed), fixed)
+        assert np.cos(path.direction) >= 0.0
+        if np.cos(default.direction) >= 0.0:
+            np.testing.assert_array_equal(path.points, default.points)
+        else:
+            minus_x += 1
+            assert abs(np.sin(path.direction - default.direction)) < 1e-9  # the axis, reversed
+        m1 = []
+        for points in (default.points, path.points):
+            world = TableWorld.from_scene(scene)
+            world.wipe(SpongePath(points, np.full(len(points), 6.0)))
+            metrics = world_metrics(world).marker
+            assert metrics is not None
+            m1.append(metrics.m1)
+        assert abs(m1[0] - m1[1]) < 5.0, m1
+    assert 4 < minus_x < 20, minus_x
+
+
 def test_zero_variability_gives_the_same_demonstration_every_time() -> None:
     nominal = TeacherConfig(variability=0.0)
     for make, scene in ((marker_wipe, random_marker_scene(3)), (lentil_drag, random_lentil_scene(3))):
