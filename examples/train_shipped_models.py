@@ -4,7 +4,8 @@ You will see each data set generated, each planner trained (``tableclean train``
 line per model with its test metrics. The GMM is trained in DAgger rounds (see
 :data:`GMM_DAGGER_ROUNDS`): the follow-up demos of each round start from the tables the
 previous round's planner leaves, and a round trains on its set and the earlier rounds' (see
-:data:`AGGREGATED_FROM`). Every round ships, as each one's validation set is made with the round
+:data:`AGGREGATED_FROM`; the last round, whose marker teacher differs, takes only their lentil
+demos, see :data:`FIXED_AXIS_FROM`). Every round ships, as each one's validation set is made with the round
 before it. Each model
 ships as a slim checkpoint (weights, configs and history; no optimiser state) beside a JSON
 with its configs, data-set settings, seed, training time, final train/test metrics
@@ -60,8 +61,8 @@ TEACHER_OPTIONS = "--reverse-probability 0 --lentil-strokes 1 --followups 0.5 --
 #: demonstrates there; the fresh demos are round 0's. A planner trained on the teacher's passes
 #: alone meets tables in its own loop that no demo showed: its drags start inside the lentils and
 #: stop short of the corner, and the lentils it leaves it never learned to reach.
-GMM_DAGGER_ROUNDS = 2
-QUICK_DAGGER_ROUNDS = 2
+GMM_DAGGER_ROUNDS = 3
+QUICK_DAGGER_ROUNDS = 3
 #: The DAgger rounds' lentil teacher always drags to the end. Round 0's stops up to 2 cm short at
 #: random: a bias of 1 cm on average, which the planner's mean learned (its drags ended 0.8 cm
 #: farther from the corner than the baseline's). In the closed loop, the teacher that knows the
@@ -74,15 +75,24 @@ DAGGER_TEACHER_OPTIONS = "--lentil-shortfall 0"
 #: second round wiped the marker better and dragged the lentils worse than the first (twice), as its
 #: follow-ups show only the tables the first round leaves.
 AGGREGATED_FROM = 1
+#: From this round on the marker teacher points the stain's long axis to +x (``--fixed-axis-sign``).
+#: The SVD's sign of that axis is not the stain's shape: on the experiment's scenes, the earlier
+#: rounds' planner planned short strokes at the stain's centre (the spread of its path 0.2-0.8 cm
+#: against 1.9 cm for the mean of 20 demos of the scene), as similar images showed wipes from
+#: either end. Such a round takes only the lentil demos of the rounds before it (``merge
+#: --keep-task``): their marker demos have the other teacher.
+FIXED_AXIS_FROM = 3
 
 
 def gmm_rounds(dagger_rounds: int) -> dict[str, str]:
     """Model name -> ``generate`` options of each GMM round, in training order; the last is gmm_small."""
     names = [f"gmm_small_round{k}" for k in range(dagger_rounds)] + ["gmm_small"]
     rounds = {names[0]: TEACHER_OPTIONS}
-    for previous, name in itertools.pairwise(names):
+    for k, (previous, name) in enumerate(itertools.pairwise(names), start=1):
+        habit = " --fixed-axis-sign" if k >= FIXED_AXIS_FROM else ""
         rounds[name] = (
-            f"{TEACHER_OPTIONS} {DAGGER_TEACHER_OPTIONS} --followup-passes 4 --followup-planner {previous}.pt"
+            f"{TEACHER_OPTIONS} {DAGGER_TEACHER_OPTIONS}{habit} --followup-passes 4 --followup-planner "
+            f"{previous}.pt"
         )
     return rounds
 
@@ -110,6 +120,16 @@ def aggregated(dagger_rounds: int) -> dict[str, tuple[str, ...]]:
     return {
         name: tuple(names[AGGREGATED_FROM : k + 1]) for k, name in enumerate(names) if k > AGGREGATED_FROM
     }
+
+
+def lentils_only(name: str, source: str) -> bool:
+    """Whether GMM round ``name`` takes only the lentil demos of round ``source``'s set: those
+    of another marker teacher (:data:`FIXED_AXIS_FROM`)."""
+
+    def index(round_name: str) -> int:
+        return int(round_name.removeprefix("gmm_small_round")) if round_name != "gmm_small" else 10**6
+
+    return index(source) < FIXED_AXIS_FROM <= index(name)
 
 
 def shipped(dagger_rounds: int) -> tuple[str, ...]:
@@ -213,6 +233,9 @@ def ship(
         merged = [data_path(work, *specs[source][1:3], specs[source][4]) for source in sources]
         data = work / f"{name}_aggregated.h5"
         merge_command = ["merge", *(str(path) for path in merged), "--out", str(data)]
+        for source, path in zip(sources, merged, strict=True):
+            if lentils_only(name, source):
+                merge_command += ["--keep-task", str(path), "wipe-lentils"]
         if tableclean([*merge_command, "--no-progress"]) != 0:
             raise SystemExit(f"merging the sets of {', '.join(sources)} failed")
     extra_args = extra.split()

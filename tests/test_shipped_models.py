@@ -3,15 +3,17 @@
 Each model's JSON names a fresh seeded validation set (task, count, seed) and the metrics the
 model scored on it when it was made (``examples/train_shipped_models.py``). The test generates
 that set again with the simulated world, runs the planner, and compares. The GMM is trained in
-DAgger rounds: gmm_small_round0, gmm_small_round1, then gmm_small. A round's follow-up demos
-start from the tables the round before it leaves, so its validation set is made with that
-planner again, and after round 0 the lentil teacher always drags to the end
-(``--lentil-shortfall 0``). gmm_small trains on its set and round 1's, merged (DAgger's
-aggregation).
+DAgger rounds: gmm_small_round0, 1 and 2, then gmm_small. A round's follow-up demos start from
+the tables the round before it leaves, so its validation set is made with that planner again,
+and after round 0 the lentil teacher always drags to the end (``--lentil-shortfall 0``). From
+round 2 on a round trains on its set and the earlier rounds' from round 1, merged (DAgger's
+aggregation). gmm_small's marker teacher points the stroke axis to +x (``--fixed-axis-sign``),
+so it takes only the lentil demos of rounds 1 and 2.
 """
 
 from __future__ import annotations
 
+import itertools
 import json
 from pathlib import Path
 from typing import Any
@@ -26,7 +28,8 @@ from tableclean.learning.planner_evaluation import summary_metrics
 from tableclean.sim.sweep_demos import SWEEP_SETTINGS, make_sweep_demos
 
 MODELS = Path(__file__).parents[1] / "models"
-SHIPPED = ("gmm_small", "gmm_small_round0", "gmm_small_round1", "ddmp")
+SHIPPED = ("gmm_small", "gmm_small_round0", "gmm_small_round1", "gmm_small_round2", "ddmp")
+GMM_ROUNDS = ("gmm_small_round0", "gmm_small_round1", "gmm_small_round2", "gmm_small")
 TEACHER_OPTIONS = "--reverse-probability 0 --lentil-strokes 1 --followups 0.5 --table-only"
 
 
@@ -71,8 +74,8 @@ def test_shipped_models_are_small_and_carry_their_settings() -> None:
         assert {"task", "count", "seed", "checksum", "settings", "train", "test"} <= set(record["dataset"])
         assert any(key.startswith("train_") for key in record["metrics"])
         assert any(key.startswith("test_") for key in record["metrics"])
-    assert total < 9 * 2**20, f"the shipped models take {total / 2**20:.1f} MiB"
-    for name in ("gmm_small_round0", "gmm_small_round1", "gmm_small"):
+    assert total < 12 * 2**20, f"the shipped models take {total / 2**20:.1f} MiB"
+    for name in GMM_ROUNDS:
         gmm = _record(name)
         for settings in _generator_settings(gmm):  # a teacher with a habit, half the wipes follow-ups
             assert settings["teacher"]["reverse_probability"] == 0.0 and settings["followup_fraction"] == 0.5
@@ -82,25 +85,38 @@ def test_shipped_models_are_small_and_carry_their_settings() -> None:
     assert _record("gmm_small_round0")["validation"]["generate_options"] == TEACHER_OPTIONS
     assert "lentil_shortfall" not in _record("gmm_small_round0")["dataset"]["settings"]["teacher"]
     # the DAgger rounds: a round's follow-ups start from 1 to 4 passes of the round before it
-    planners = {}
-    for earlier, name in (("gmm_small_round0", "gmm_small_round1"), ("gmm_small_round1", "gmm_small")):
+    planners, own_sets = {}, {}
+    for earlier, name in itertools.pairwise(GMM_ROUNDS):
         record = _record(name)
-        options = (
-            f"{TEACHER_OPTIONS} --lentil-shortfall 0 --followup-passes 4 --followup-planner {earlier}.pt"
-        )
+        habit = " --fixed-axis-sign" if name == "gmm_small" else ""
+        dagger = f"--followup-passes 4 --followup-planner {earlier}.pt"
+        options = f"{TEACHER_OPTIONS} --lentil-shortfall 0{habit} {dagger}"
         assert record["validation"]["generate_options"] == options
+        settings = record["dataset"]["settings"]
         own = _generator_settings(record)[-1]
+        own_sets[name] = (
+            settings["merged"][-1]["checksum"] if "merged" in settings else record["dataset"]["checksum"]
+        )
         # its lentil teacher always drags to the end; round 0's stopped up to 2 cm short at random
         assert own["teacher"]["lentil_shortfall"] == 0.0 and own["followup_passes"] == 4
+        assert own["teacher"].get("fixed_axis_sign", False) == (name == "gmm_small")
         planners[name] = f"gmm weights sha256:{load(MODELS / f'{earlier}.pt').weights_checksum()}"
         assert own["followup_planner"] == planners[name]
-    # gmm_small aggregates: round 1's set, then its own, each distinct demo once
-    merged = _record("gmm_small")
-    sources = merged["dataset"]["settings"]["merged"]
-    assert [source["settings"]["followup_planner"] for source in sources] == list(planners.values())
-    assert sources[0]["checksum"] == _record("gmm_small_round1")["dataset"]["checksum"]
-    assert max(source["num_demos"] for source in sources) < merged["dataset"]["count"] < 2 * 659
-    assert merged["merge_command"].startswith("tableclean merge ")
+    # rounds 2 and 3 aggregate from round 1's set, each distinct demo once; gmm_small, whose marker
+    # teacher differs, takes only the lentil demos of the rounds before it
+    for name, rounds in (
+        ("gmm_small_round2", ("gmm_small_round1", "gmm_small_round2")),
+        ("gmm_small", ("gmm_small_round1", "gmm_small_round2", "gmm_small")),
+    ):
+        merged = _record(name)
+        sources = merged["dataset"]["settings"]["merged"]
+        assert [source["checksum"] for source in sources] == [own_sets[r] for r in rounds]
+        assert [source["settings"]["followup_planner"] for source in sources] == [planners[r] for r in rounds]
+        lentils_only = [["wipe-lentils"] if name == "gmm_small" and r != name else None for r in rounds]
+        assert [source.get("tasks") for source in sources] == lentils_only
+        assert max(source["num_demos"] for source in sources) < merged["dataset"]["count"] < 2 * 659
+        assert merged["merge_command"].startswith("tableclean merge ")
+        assert merged["merge_command"].count("--keep-task") == (2 if name == "gmm_small" else 0)
     ddmp = _record("ddmp")["train_config"]
     assert ddmp["stage1_patches"] is not None  # stage 1 on inserted objects (paper 2 Fig. 5b)
     assert ddmp["stage_batches"][1:] == [100, 100]  # paper 2's batch of 100 data points
