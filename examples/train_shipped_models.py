@@ -5,16 +5,16 @@ line per model with its test metrics. The GMM is trained in DAgger rounds (see
 :data:`GMM_DAGGER_ROUNDS`): the follow-up demos of each round start from the tables the
 previous round's planner leaves, and a round trains on its set and the earlier rounds' (see
 :data:`AGGREGATED_FROM`; the last round, whose marker teacher differs, takes only their lentil
-demos, see :data:`FIXED_AXIS_FROM`). Every round ships, as each one's validation set is made with the round
-before it. Each model
-ships as a slim checkpoint (weights, configs and history; no optimiser state) beside a JSON
-with its configs, data-set settings, seed, training time, final train/test metrics
-(``planner_evaluation.summary_metrics``, stored images) and the metrics on a fresh seeded
-validation set that ``tests/test_shipped_models.py`` regenerates and checks. Data and runs go
-to ``--work``; a rerun resumes them. The D-DMP's stage 1 inserts object images cut from
-marker-free renders of fresh scenes (paper 2 Fig. 5b, ``objects.npz``).
+demos, see :data:`FIXED_AXIS_FROM`). Every round ships, as each one's validation set is made
+with the round before it. Each model ships as a slim checkpoint (weights, configs and
+history; no optimiser state) beside a JSON with its configs, data-set settings, seed,
+training time, final train/test metrics (``planner_evaluation.summary_metrics``, stored
+images) and the metrics on a fresh seeded validation set that ``tests/test_shipped_models.py``
+regenerates and checks. Data and runs go to ``--work``; a rerun resumes them. The D-DMP's
+stage 1 inserts object images cut from marker-free renders of fresh scenes (paper 2 Fig. 5b,
+``objects.npz``).
 
-    python examples/train_shipped_models.py            # models/ (40-60 min per GMM round on 2 cores)
+    python examples/train_shipped_models.py            # models/ (40-65 min per GMM round on 2 cores)
     python examples/train_shipped_models.py --quick    # tiny sets, 1 epoch, into out/quick_models
 """
 

@@ -1058,7 +1058,7 @@ def merge_datasets(
     sets = [DemoDataset(p, demo_type, verify=False) for p in paths]
     try:
         records: list[dict[str, Any]] = []
-        for path, dataset in zip(paths, sets, strict=True):
+        for path, dataset, wanted in zip(paths, sets, keep, strict=True):
             if dataset._split is None:
                 raise DatasetError(
                     f"{path}: has no train/test split yet; finish it (re-run `tableclean generate` on "
@@ -1071,18 +1071,17 @@ def merge_datasets(
                 "num_demos": len(dataset),
                 "settings": dataset.settings,
             }
-            if keep[len(records)] is not None:
-                record["tasks"] = sorted(keep[len(records)] or ())
+            if wanted is not None:
+                record["tasks"] = sorted(wanted)
             records.append(record)
         picked: list[tuple[int, int, bool]] = []  # (source, index, in test)
         seen: set[str] = set()
         left_out = 0
-        for s, dataset in enumerate(sets):
+        for s, (dataset, wanted) in enumerate(zip(sets, keep, strict=True)):
             test = set(dataset.split("test").tolist())
-            wanted = keep[s]
-            demo_tasks = dataset._demo_tasks() if wanted is not None else None
+            demo_tasks = dataset._demo_tasks() if wanted is not None else []
             for i, checksum in enumerate(dataset._checksums):
-                if wanted is not None and demo_tasks is not None and demo_tasks[i] not in wanted:
+                if wanted is not None and demo_tasks[i] not in wanted:
                     left_out += 1
                 elif checksum not in seen:
                     seen.add(checksum)

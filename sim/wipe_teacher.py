@@ -281,10 +281,10 @@ def marker_wipe(
 
     The stain's long axis (the principal axis of all stroke vertices, pointed to +x
     with ``config.fixed_axis_sign``) plus a random angle (``direction_spread``) gives
-    the stroke axis u; across it (v) the strokes
-    are spaced by swath x (1 - overlap), the outer ones a quarter swath inside the
-    stain's edges, so the swath covers the edge. Each stroke spans the stain along u
-    plus the overshoot at both ends; the hand turns at the ends (rounded corners).
+    the stroke axis u; across it (v) the strokes are spaced by swath x (1 - overlap),
+    the outer ones a quarter swath inside the stain's edges, so the swath covers the edge.
+    Each stroke spans the stain along u plus the overshoot at both ends; the hand turns at
+    the ends (rounded corners).
 
     Args:
         scene: a table scene with at least one marker stroke.
