@@ -916,8 +916,14 @@ class DemoDataset(Sequence[DemoT]):
     def __len__(self) -> int:
         return self._count
 
-    def _demo_tasks(self) -> list[str]:
-        """Each wipe demo's task attribute, read without its arrays."""
+    def tasks(self) -> list[str]:
+        """Each wipe demo's task (``"wipe-marker"`` or ``"wipe-lentils"``), read without its arrays.
+
+        Raises:
+            LearningInputError: a sweep set (its demos have no task).
+        """
+        if self.demo_type is not WipeDemo:
+            raise LearningInputError(f"{self.path}: a {self.kind} set's demos have no task.")
         data = self._file()["data"]
         return [str(data[_demo_name(i)].attrs["task"]) for i in range(self._count)]
 
@@ -1079,7 +1085,7 @@ def merge_datasets(
         left_out = 0
         for s, (dataset, wanted) in enumerate(zip(sets, keep, strict=True)):
             test = set(dataset.split("test").tolist())
-            demo_tasks = dataset._demo_tasks() if wanted is not None else []
+            demo_tasks = dataset.tasks() if wanted is not None else []
             for i, checksum in enumerate(dataset._checksums):
                 if wanted is not None and demo_tasks[i] not in wanted:
                     left_out += 1

@@ -154,6 +154,26 @@ def mean_point_distance(planned: ArrayLike, demonstrated: ArrayLike) -> FloatArr
     return np.asarray(np.linalg.norm(a - b, axis=-1).mean(axis=1))
 
 
+def path_spread(paths: ArrayLike) -> FloatArray:
+    """Per-trajectory spread: the RMS distance of its points from its own centroid.
+
+    A planner that averages demonstrations which disagree (a wipe started at either end of
+    like stains) plans a path huddled at the stain's centre: on small stains its MAE is
+    still about 2 cm, but its spread is a fraction of the demonstrations'.
+
+    Args:
+        paths: (M, N, 2) trajectories [m].
+
+    Returns:
+        (M,) spread [m].
+
+    Raises:
+        LearningInputError: not (M, N, 2) or values not finite.
+    """
+    a = _array("paths", paths, (None, None, 2))
+    return np.asarray(np.sqrt(((a - a.mean(axis=1, keepdims=True)) ** 2).sum(axis=-1).mean(axis=1)))
+
+
 def _batches(count: int, size: int) -> list[slice]:
     return [slice(start, min(start + size, count)) for start in range(0, count, size)]
 

@@ -475,15 +475,29 @@ def _real_object_views(dataset: DemoDataset[SweepDemo], indices: np.ndarray) -> 
 def _evaluate_gmm(
     planner: GmmPlanner, dataset: DemoDataset[WipeDemo], args: argparse.Namespace
 ) -> dict[str, object]:
-    from tableclean.learning.planner_evaluation import gmm_split_metrics, load_split, plot_gmm_examples
+    from tableclean.learning.planner_evaluation import (
+        gmm_split_metrics,
+        load_split,
+        path_spread,
+        plot_gmm_examples,
+    )
 
     report: dict[str, object] = {"planner": "gmm", "arch": planner.config.arch}
+    plans = {}
     for split in ("train", "test"):
         result = gmm_split_metrics(planner, dataset, split)
+        plans[split] = result.planned
         report[f"{split}_mae_cm"] = round(100 * result.mae, 3)
         report[f"{split}_distance_cm"] = round(100 * result.distance, 3)
         report[f"{split}_count"] = len(result.mae_m)
     paths = {s: load_split(dataset, s, ("trajectory",))["trajectory"] for s in ("train", "test")}
+    tasks = np.array(dataset.tasks())[dataset.split("test")]
+    for task in sorted(set(tasks.tolist())):
+        ratio = (
+            path_spread(plans["test"][tasks == task]).sum()
+            / path_spread(paths["test"][tasks == task]).sum()
+        )
+        report[f"test_{task}_spread_ratio"] = round(float(ratio), 3)
     mean_path = np.abs(paths["test"] - paths["train"].mean(axis=0))
     report["mean_path_mae_cm"] = round(100 * float(mean_path.mean()), 3)
     report["mean_path_distance_cm"] = round(100 * float(np.linalg.norm(mean_path, axis=-1).mean()), 3)
@@ -577,6 +591,9 @@ def _evaluate_planner(args: argparse.Namespace) -> int:
             if f"{key}_mae_cm" in report:
                 print(f"{label:<34}{report[f'{key}_mae_cm']:>10.2f}{report[f'{key}_distance_cm']:>27.2f}")
         print("paper 1 (Fig. 6, 250 epochs): 3 cm train, 7 cm test MAE")
+        ratios = [(k.split("_")[1], v) for k, v in report.items() if k.endswith("_spread_ratio")]
+        shown = ", ".join(f"{task} {ratio:.2f}" for task, ratio in ratios)
+        print(f"path spread about its centre, planned / demonstrated (test): {shown}")
     else:
         print("soft-argmax position errors (px) and accuracies (%, paper 2 eq. 5), as paper 2 Table I:")
         print(report["table_i"])

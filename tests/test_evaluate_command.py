@@ -5,12 +5,14 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from tableclean.cli import main
 from tableclean.learning.demo_dataset import DemoDataset, SweepDemo, WipeDemo
+from tableclean.learning.gmm_planner import GmmPlanner
 from tableclean.learning.planner import load
-from tableclean.learning.planner_evaluation import summary_metrics
+from tableclean.learning.planner_evaluation import path_spread, summary_metrics
 
 MODELS = Path(__file__).parents[1] / "models"
 
@@ -42,6 +44,18 @@ def test_gmm_evaluation_prints_paper1_mae_beside_the_baselines(
     assert report["test_mae_cm"] == pytest.approx(100 * expected["test_mae_m"], abs=1e-3)
     assert report["train_mae_cm"] == pytest.approx(100 * expected["train_mae_m"], abs=1e-3)
     assert "teacher_spread_mae_cm" not in report and "figure" not in report
+    with DemoDataset(sets["wipe"], WipeDemo) as dataset:
+        planner = load(checkpoint)
+        assert isinstance(planner, GmmPlanner)
+        test = dataset.split("test")
+        tasks = np.array(dataset.tasks())[test]
+        frames = np.stack([dataset[int(i)].virtual_image for i in test])
+        demos = np.stack([dataset[int(i)].trajectory for i in test])
+    planned = planner.plan_many(frames).trajectory
+    for task in set(tasks.tolist()):
+        ratio = path_spread(planned[tasks == task]).sum() / path_spread(demos[tasks == task]).sum()
+        assert report[f"test_{task}_spread_ratio"] == pytest.approx(ratio, abs=2e-3)
+    assert "path spread about its centre, planned / demonstrated (test): " in text
 
 
 def test_teacher_spread_is_a_few_centimetres(

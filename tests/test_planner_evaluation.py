@@ -18,6 +18,7 @@ from tableclean.learning.planner_evaluation import (
     forcing_nrms,
     format_table_i,
     mean_point_distance,
+    path_spread,
     plot_forcing_terms,
     plot_gmm_examples,
     position_accuracy,
@@ -39,6 +40,20 @@ def test_mae_and_mean_point_distance_of_a_known_offset() -> None:
     np.testing.assert_allclose(trajectory_mae(shifted, demos), 0.035, atol=1e-12)
     np.testing.assert_allclose(mean_point_distance(shifted, demos), 0.05, atol=1e-12)
     np.testing.assert_allclose(trajectory_mae(demos, demos), 0.0)
+
+
+def test_path_spread_is_the_rms_distance_from_the_paths_centroid() -> None:
+    t = np.linspace(-0.5, 0.5, 2001)
+    line = np.stack([0.2 * t, np.zeros_like(t)], axis=1)  # 20 cm: RMS about the middle 20/sqrt(12)
+    circle = np.stack([0.03 * np.cos(2 * np.pi * t), 0.03 * np.sin(2 * np.pi * t)], axis=1)
+    spread = path_spread(np.stack([line, circle, np.full_like(line, 0.4)]) + np.array([-0.3, 0.1]))
+    np.testing.assert_allclose(spread, [0.2 / np.sqrt(12), 0.03, 0.0], rtol=1e-3, atol=1e-12)
+    demos = _paths(4)  # the same paths shifted keep their spread; huddled at the centroid they lose it
+    np.testing.assert_allclose(path_spread(demos + 0.05), path_spread(demos), atol=1e-12)
+    huddled = demos.mean(axis=1, keepdims=True) + 0.2 * (demos - demos.mean(axis=1, keepdims=True))
+    np.testing.assert_allclose(path_spread(huddled), 0.2 * path_spread(demos), atol=1e-12)
+    with pytest.raises(LearningInputError, match="shape"):
+        path_spread(demos[0])
 
 
 def test_trajectory_measures_refuse_mismatched_or_nan_inputs() -> None:
