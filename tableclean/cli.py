@@ -494,8 +494,7 @@ def _evaluate_gmm(
     tasks = np.array(dataset.tasks())[dataset.split("test")]
     for task in sorted(set(tasks.tolist())):
         ratio = (
-            path_spread(plans["test"][tasks == task]).sum()
-            / path_spread(paths["test"][tasks == task]).sum()
+            path_spread(plans["test"][tasks == task]).sum() / path_spread(paths["test"][tasks == task]).sum()
         )
         report[f"test_{task}_spread_ratio"] = round(float(ratio), 3)
     mean_path = np.abs(paths["test"] - paths["train"].mean(axis=0))
