@@ -192,36 +192,10 @@ def test_merge_aggregates_two_dagger_rounds_with_their_shared_fresh_demos_once(
     assert main(["merge", str(first), "--out", str(tmp_path / "x.h5")]) == 2
     assert "two or more" in capsys.readouterr().err
     lentils_of_first = ["--keep-task", str(first), "wipe-lentils"]
-    assert (
-        main(
-            [
-                "merge",
-                str(first),
-                str(second),
-                "--out",
-                str(tmp_path / "x.h5"),
-                *lentils_of_first[:2],
-                "wipe-crumbs",
-            ]
-        )
-        == 2
-    )
+    two_sets = ["merge", str(first), str(second), "--out", str(tmp_path / "x.h5")]
+    assert main([*two_sets, "--keep-task", str(first), "wipe-crumbs"]) == 2
     assert "tasks to keep must be some of wipe-marker, wipe-lentils" in capsys.readouterr().err
-    assert (
-        main(
-            [
-                "merge",
-                str(first),
-                str(second),
-                "--out",
-                str(tmp_path / "x.h5"),
-                "--keep-task",
-                "y.h5",
-                "wipe-lentils",
-            ]
-        )
-        == 2
-    )
+    assert main([*two_sets, "--keep-task", "y.h5", "wipe-lentils"]) == 2
     assert "y.h5 is not one of the sets to merge" in capsys.readouterr().err
     assert not (tmp_path / "x.h5").exists()
     filtered = tmp_path / "filtered.h5"
