@@ -31,6 +31,7 @@ import numpy as np
 from tableclean.cli import main as tableclean
 from tableclean.learning.checkpoint import read_checkpoint, write_checkpoint
 from tableclean.learning.demo_dataset import DemoDataset, SweepDemo, WipeDemo
+from tableclean.learning.gmm_planner import GmmPlanner
 from tableclean.learning.planner import load
 from tableclean.learning.planner_evaluation import summary_metrics
 
@@ -291,6 +292,11 @@ def ship(
         "epochs": len(history),
         "train_seconds": round(sum(row["seconds"] for row in history), 1),
         "final_epoch": history[-1],
+        **(
+            {"input_support": {"pixels": int(model.input_support.sum()), "sha256": model.support_checksum()}}
+            if isinstance(model, GmmPlanner) and model.input_support is not None
+            else {}
+        ),
         "metrics": summary_metrics(model, dataset),
         "validation": {
             "task": task,

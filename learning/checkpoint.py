@@ -17,6 +17,8 @@ which never runs pickled code. Its keys:
     optimiser         the optimiser's state_dict (of the current stage for the D-DMP)
     rng               {"torch": ByteTensor of torch.get_rng_state()}
     history           list of per-epoch metric dicts (str -> float)
+    input_support     GMM only, optional: (240, 320) bool tensor, the pixels the planner is
+                      shown (``gmm_planner.input_support``); older checkpoints have none
 
 :func:`write_checkpoint` writes to a temporary file beside the target, flushes and
 fsyncs it, and renames it over the target with ``os.replace`` (atomic on POSIX), then

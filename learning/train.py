@@ -44,8 +44,10 @@ The forcing terms are compared in units of their per-DoF training standard devia
 metrics are means over the test split's data points, computed motion by motion (every motion
 has the same N samples, so the mean over motions of per-motion means is the same number).
 
-**Outputs** in the output folder: ``checkpoint.pt`` (see ``checkpoint.py``), written
-atomically after every epoch; ``metrics.csv``, one row per epoch, rewritten atomically;
+**Outputs** in the output folder: ``checkpoint.pt`` (see ``checkpoint.py``; a GMM's also
+holds its input support, the pixels seen in at least half of the training split's images,
+:func:`~tableclean.learning.gmm_planner.input_support`), written atomically after every
+epoch; ``metrics.csv``, one row per epoch, rewritten atomically;
 ``curves.png``, training and test curves as in paper 1, Fig. 6 (loss on the left axis in blue,
 MAE or position error on the right in orange; train solid, test dashed), every
 ``plot_every`` epochs and at the end.
@@ -116,7 +118,13 @@ from tableclean.learning.demo_dataset import (
     WipeDemo,
     WipeTorchDataset,
 )
-from tableclean.learning.gmm_planner import GMM_ARCHS, GmmNetwork, GmmPlanner, GmmPlannerConfig
+from tableclean.learning.gmm_planner import (
+    GMM_ARCHS,
+    GmmNetwork,
+    GmmPlanner,
+    GmmPlannerConfig,
+    input_support,
+)
 from tableclean.learning.planner import Planner
 from tableclean.learning.trajectory_loss import GAMMA_PAPER, trajectory_loss
 
@@ -584,6 +592,10 @@ class _Task(abc.ABC):
         """Metrics that do not change over the run (baselines)."""
         return {}
 
+    def checkpoint_fields(self) -> dict[str, Any]:
+        """What else the planner's checkpoint holds besides the keys every checkpoint has."""
+        return {}
+
 
 class _GmmTask(_Task):
     def __init__(self, config: TrainConfig, dataset: DemoDataset[WipeDemo], fresh: bool) -> None:
@@ -594,7 +606,7 @@ class _GmmTask(_Task):
         torch.manual_seed(config.seed)
         network = GmmNetwork(planner_config)
         self.planner_config = planner_config
-        self.planner = GmmPlanner(planner_config, network)
+        self.planner = planner = GmmPlanner(planner_config, network)
         augmenter = (
             WipeAugmenter(WipeAugmentationConfig(factor=config.augment_factor, seed=config.seed))
             if config.augment_factor > 1
@@ -617,6 +629,9 @@ class _GmmTask(_Task):
         if fresh:
             network.init_output_bias(train_paths, seed=config.seed)
         self.baseline_mae = float(np.abs(test_paths - train_paths.mean(axis=0)).mean())
+        planner.input_support = input_support(
+            dataset.read_fields(int(i), ("virtual_image",))["virtual_image"] for i in dataset.split("train")
+        )
 
     def learning_rate(self, stage: int, epoch_in_stage: int) -> float:
         dropped = epoch_in_stage >= self.config.epochs - self.config.lr_drop_epochs
@@ -644,6 +659,10 @@ class _GmmTask(_Task):
 
     def fixed_metrics(self) -> dict[str, float]:
         return {"test_mae_mean_m": self.baseline_mae}
+
+    def checkpoint_fields(self) -> dict[str, Any]:
+        support = self.planner.input_support if isinstance(self.planner, GmmPlanner) else None
+        return {} if support is None else {"input_support": torch.from_numpy(support.copy())}
 
 
 class _DdmpTask(_Task):
@@ -990,6 +1009,7 @@ def train(
                     "optimiser": optimiser.state_dict(),
                     "rng": {"torch": torch.get_rng_state()},
                     "history": history,
+                    **task.checkpoint_fields(),
                 },
             )
             write_metrics_csv(history, folder / METRICS_NAME)

@@ -72,6 +72,7 @@ from tableclean.errors import (
     UnknownArmError,
     UnknownRobotError,
 )
+from tableclean.learning.gmm_planner import GmmPlanner
 from tableclean.learning.planner import Planner, load
 from tableclean.robots.icub import ARMS, ICUB_TABLE_HEIGHTS, ICubArmModel
 from tableclean.sim.calibration_world import CalibrationWorld
@@ -192,7 +193,9 @@ class LearnedPathPlanner:
     Attributes:
         name: what names it in a data set's settings: ``"gmm weights sha256:<hex>"``
             (:meth:`~tableclean.learning.planner.Planner.weights_checksum`), the same for
-            every checkpoint file of these weights.
+            every checkpoint file of these weights; a planner with an input support
+            (:attr:`~tableclean.learning.gmm_planner.GmmPlanner.input_support`) adds
+            ``" input support sha256:<hex>"``, as the support changes its plans.
 
     Raises:
         CheckpointError: a planner that is not a GMM planner.
@@ -208,6 +211,9 @@ class LearnedPathPlanner:
         self.arm = arm
         self.planner_arm = planner_arm
         self.name = f"{planner.kind} weights sha256:{planner.weights_checksum()}"
+        support = planner.support_checksum() if isinstance(planner, GmmPlanner) else None
+        if support is not None:
+            self.name += f" input support sha256:{support}"
 
     def plan_path(self, image: ImageU8) -> FloatArray:
         """The planner's (200, 2) path (x, y) [m] for a (240, 320, 3) uint8 virtual image of :attr:`arm`."""

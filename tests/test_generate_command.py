@@ -12,6 +12,7 @@ import pytest
 from tableclean.cleaning_pipeline import DEFAULT_GMM_CHECKPOINT, SHIPPED_MODELS, load_gmm_planner
 from tableclean.cli import main
 from tableclean.learning.demo_dataset import DemoDataset, SweepDemo, WipeDemo
+from tableclean.learning.gmm_planner import GmmPlanner
 from tableclean.sim.wipe_demos import GENERATOR_VERSION
 
 
@@ -86,8 +87,13 @@ def test_generate_with_a_followup_planner_records_it_and_starts_from_the_tables_
     assert main([*args, "--out", str(learner), "--workers", "2", *planner]) == 0
     with DemoDataset(teacher, WipeDemo) as moved, DemoDataset(learner, WipeDemo) as planned:
         assert "followup_planner" not in moved.settings
-        weights = load_gmm_planner(DEFAULT_GMM_CHECKPOINT).weights_checksum()
-        assert planned.settings["followup_planner"] == f"gmm weights sha256:{weights}"
+        shipped = load_gmm_planner(DEFAULT_GMM_CHECKPOINT)
+        assert isinstance(shipped, GmmPlanner)  # named by its weights and its input support
+        weights, support = shipped.weights_checksum(), shipped.support_checksum()
+        assert (
+            planned.settings["followup_planner"]
+            == f"gmm weights sha256:{weights} input support sha256:{support}"
+        )
         # the same drawn tables, each left by another earlier pass
         assert [d.seed for d in moved] == [d.seed for d in planned]
         assert all(a.scene_json != b.scene_json for a, b in zip(moved, planned, strict=True))

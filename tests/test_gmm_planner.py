@@ -2,12 +2,22 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 import torch
 
-from tableclean.errors import LearningInputError
-from tableclean.learning.gmm_planner import GmmNetwork, GmmPlanner, GmmPlannerConfig, parameter_count
+from tableclean.errors import CheckpointError, LearningInputError
+from tableclean.learning.checkpoint import write_checkpoint
+from tableclean.learning.gmm_planner import (
+    GmmNetwork,
+    GmmPlanner,
+    GmmPlannerConfig,
+    input_support,
+    parameter_count,
+)
+from tableclean.learning.planner import load
 from tableclean.learning.trajectory_loss import trajectory_loss
 
 
@@ -133,3 +143,62 @@ def test_small_coords_sees_each_pixels_row_and_column_beside_its_colour() -> Non
         assert (network(prepared) - plain(prepared)).abs().max() > 1e-3  # it sees where it is
         first.weight[:, 3:] = 0.0
         torch.testing.assert_close(network(prepared), plain(prepared))
+
+
+def test_input_support_holds_the_pixels_seen_in_at_least_the_share_of_images() -> None:
+    images = np.zeros((4, 240, 320, 3), np.uint8)
+    images[:, :, :100] = 200  # seen in every image
+    images[:2, :, 100:200, 2] = 1  # seen in half: one channel above black is seen
+    images[:1, :, 200:] = 50  # seen in a quarter
+    support = input_support(iter(images))
+    assert support.dtype == np.bool_ and support.shape == (240, 320) and not support.flags.writeable
+    assert support[:, :200].all() and not support[:, 200:].any()
+    assert input_support(images, min_fraction=0.25).all()
+    assert input_support(images, min_fraction=1.0).sum() == 240 * 100
+    with pytest.raises(LearningInputError, match="at least one image"):
+        input_support([])
+    with pytest.raises(LearningInputError, match=r"\(240, 320, 3\)"):
+        input_support([np.zeros((120, 160, 3), np.uint8)])
+    with pytest.raises(LearningInputError, match="share"):
+        input_support(images, min_fraction=0.0)
+
+
+def test_the_planner_shows_its_network_only_the_pixels_of_its_support(tmp_path: Path) -> None:
+    torch.manual_seed(3)
+    network = GmmNetwork(GmmPlannerConfig(output_weight_std=0.1))
+    network.init_output_bias(paths(10))
+    network.eval()
+    support = np.zeros((240, 320), bool)
+    support[40:200, 60:260] = True
+    rng = np.random.default_rng(0)
+    image = rng.integers(0, 256, (240, 320, 3), dtype=np.uint8)
+    outside = image.copy()
+    outside[~support] = rng.integers(0, 256, (int((~support).sum()), 3), dtype=np.uint8)
+    blackened = np.where(support[:, :, None], image, np.uint8(0))
+    plain, masked = GmmPlanner(network.config, network), GmmPlanner(network.config, network, support)
+    # the pixels off the support make no difference to the masked planner, and the plan is
+    # the plain planner's for the image blackened there
+    np.testing.assert_array_equal(masked.plan(image).trajectory, masked.plan(outside).trajectory)
+    np.testing.assert_allclose(masked.plan(image).trajectory, plain.plan(blackened).trajectory, atol=1e-6)
+    assert np.abs(plain.plan(image).trajectory - plain.plan(outside).trajectory).max() > 1e-4
+    # saved with the checkpoint and loaded back; a checkpoint without one shows every pixel
+    payload = {
+        "planner": "gmm",
+        "planner_config": network.config.to_json(),
+        "model": network.state_dict(),
+        "input_support": torch.from_numpy(support),
+    }
+    write_checkpoint(tmp_path / "masked.pt", payload)
+    loaded = load(tmp_path / "masked.pt")
+    assert isinstance(loaded, GmmPlanner) and loaded.input_support is not None
+    np.testing.assert_array_equal(loaded.input_support, support)
+    assert loaded.support_checksum() == masked.support_checksum() and plain.support_checksum() is None
+    np.testing.assert_allclose(loaded.plan(outside).trajectory, masked.plan(image).trajectory, atol=1e-6)
+    write_checkpoint(tmp_path / "plain.pt", {k: v for k, v in payload.items() if k != "input_support"})
+    assert isinstance(unmasked := load(tmp_path / "plain.pt"), GmmPlanner) and unmasked.input_support is None
+    for bad, match in ((support[:, :300], r"\(240, 320\) bool"), (np.zeros((240, 320), bool), "no pixel")):
+        with pytest.raises(LearningInputError, match=match):
+            GmmPlanner(network.config, network, bad)
+        write_checkpoint(tmp_path / "bad.pt", {**payload, "input_support": torch.from_numpy(bad.copy())})
+        with pytest.raises(CheckpointError, match="valid gmm planner"):
+            load(tmp_path / "bad.pt")

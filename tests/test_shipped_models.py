@@ -23,9 +23,14 @@ import pytest
 
 from tableclean.cli import main as tableclean
 from tableclean.learning.demo_dataset import DatasetWriter, DemoDataset, SplitConfig, SweepDemo, WipeDemo
+from tableclean.learning.gmm_planner import GmmPlanner
 from tableclean.learning.planner import load
 from tableclean.learning.planner_evaluation import summary_metrics
+from tableclean.robots.icub import ICUB_REACH_X, ICUB_REACH_Y
+from tableclean.sim.scene import default_icub_table
+from tableclean.sim.scene_rendering import table_mask_virtual
 from tableclean.sim.sweep_demos import SWEEP_SETTINGS, make_sweep_demos
+from tableclean.vision.virtual_camera import VIRTUAL_FRAME
 
 MODELS = Path(__file__).parents[1] / "models"
 SHIPPED = ("gmm_small", "gmm_small_round0", "gmm_small_round1", "gmm_small_round2", "ddmp")
@@ -120,6 +125,29 @@ def test_shipped_models_are_small_and_carry_their_settings() -> None:
     ddmp = _record("ddmp")["train_config"]
     assert ddmp["stage1_patches"] is not None  # stage 1 on inserted objects (paper 2 Fig. 5b)
     assert ddmp["stage_batches"][1:] == [100, 100]  # paper 2's batch of 100 data points
+
+
+def test_gmm_small_shows_its_network_the_pixels_its_training_images_showed() -> None:
+    planner = load(MODELS / "gmm_small.pt")
+    assert isinstance(planner, GmmPlanner) and planner.input_support is not None
+    support = planner.input_support
+    assert _record("gmm_small")["input_support"] == {
+        "pixels": int(support.sum()),
+        "sha256": planner.support_checksum(),
+    }
+    # the recording set-up's table (the right arm's, at -0.01 m) less the far part the camera's
+    # view cut off: the whole reach band, and nothing off the table
+    table = table_mask_virtual(default_icub_table(-0.01), inset_px=0.0)
+    (x0, x1), (y0, y1) = ICUB_REACH_X, ICUB_REACH_Y["right"]
+    (c0, r0), (c1, r1) = np.round(VIRTUAL_FRAME.table_to_pixels(np.array([[x0, y0], [x1, y1]]))).astype(int)
+    assert support[r0:r1, c0:c1].all() and not support[~table].any()
+    assert 0.5 * table.sum() < support.sum() < table.sum()
+    # the DAgger rounds before it were trained before the support existed: their follow-ups are
+    # named by their weights alone
+    for name in GMM_ROUNDS[:-1]:
+        earlier = load(MODELS / f"{name}.pt")
+        assert isinstance(earlier, GmmPlanner) and earlier.input_support is None
+        assert "input_support" not in _record(name)
 
 
 def test_shipped_ddmp_met_issue_7_targets_on_its_test_split() -> None:

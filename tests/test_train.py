@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import dataclasses
 import os
 import shutil
 import signal
@@ -137,6 +138,24 @@ def test_gmm_training_beats_the_mean_trajectory_on_the_test_split(wipe_set: Path
     np.testing.assert_allclose(
         loaded.plan(image).trajectory, result.planner.plan(image).trajectory, atol=1e-6
     )
+
+
+def test_gmm_checkpoint_holds_the_pixels_seen_in_half_the_training_images(tmp_path: Path) -> None:
+    demos = [wipe_demo(i) for i in range(12)]
+    for k, demo in enumerate(demos):  # black beyond the camera's view: 24 rows, in every 3rd image 16 more
+        image = demo.virtual_image.copy()
+        image[: 40 if k % 3 == 0 else 24] = 0
+        demos[k] = dataclasses.replace(demo, virtual_image=image)
+    data = write_set(tmp_path / "band.h5", demos)
+    result = train(TrainConfig(epochs=1, batch_size=6, threads=1), data, tmp_path / "run", progress=False)
+    with DemoDataset(data, WipeDemo) as dataset:
+        train_rows = [40 if int(i) % 3 == 0 else 24 for i in dataset.split("train")]
+    first_seen = 40 if sum(rows == 40 for rows in train_rows) > len(train_rows) / 2 else 24
+    loaded = load(result.checkpoint)
+    assert isinstance(loaded, GmmPlanner) and loaded.input_support is not None
+    assert not loaded.input_support[:first_seen].any() and loaded.input_support[first_seen:].all()
+    assert isinstance(result.planner, GmmPlanner)
+    assert loaded.support_checksum() == result.planner.support_checksum()
 
 
 def test_untrained_gmm_planner_starts_from_the_mean_motion(wipe_set: Path, tmp_path: Path) -> None:
