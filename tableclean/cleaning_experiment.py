@@ -117,7 +117,7 @@ class Paper1Config:
             ``SCENE_SEED_OFFSET + seed * 1000 + 100 * j + k``.
         baseline: also run the segment-then-script baseline.
         distractors: also run the Fig. 11 distractor test.
-        repeat_when_clean: the loops repeat the previous path on a table that looks clean
+        repeat_when_clean: the loops repeat their earlier paths on a table that looks clean
             (:attr:`~tableclean.cleaning_pipeline.CleanConfig.repeat_when_clean`).
     """
 
@@ -553,7 +553,8 @@ def markdown_report(results: Paper1Results) -> str:
         f"{cfg.scenes_per_height} scenes per task and height at h_t = "
         f"{', '.join(f'{h:g}' for h in cfg.heights)} m; {cfg.repetitions} repetitions each; seed {cfg.seed}.",
         (
-            "A table the segmentation sees as clean is wiped again along the last path, by both planners."
+            "A table the segmentation sees as clean is wiped again along the paths planned so far, "
+            "in turn, by both planners."
             if cfg.repeat_when_clean
             else "The planners are asked on every repetition, even when the table looks clean."
         ),
@@ -578,7 +579,7 @@ def markdown_report(results: Paper1Results) -> str:
             per = ", ".join(f"{h} m: {v:.3g}" for h, v in row["per_height_truth_mean"].items())
             lines.append(f"- {row['task']}: {per}")
     if cfg.repeat_when_clean:
-        lines += ["", "Repetitions that repeated the last path on a table that looked clean (plain):", ""]
+        lines += ["", "Repetitions that repeated an earlier path on a table that looked clean (plain):", ""]
         for task in cfg.tasks:
             for planner in PLANNERS:
                 reps = [r for e in results.select(task, planner) for r in e.run.repetitions]

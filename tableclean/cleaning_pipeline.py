@@ -28,13 +28,20 @@ left by repetition r - 1:
    wall time of the repetition. The image after repetition r is the image repetition r + 1
    plans from.
 
-A table that looks clean is wiped again the same way (``CleanConfig.repeat_when_clean``):
+A table that looks clean is wiped again along the earlier paths (``CleanConfig.repeat_when_clean``):
 when the segmentation sees no dirt (fewer than
 :data:`~tableclean.sim.segmentation_metrics.MIN_DIRT_PIXELS` pixels) in the image a
-repetition plans from, the loop repeats the previous repetition's path instead of asking
-the planner. The planner never saw a clean table (the teacher does not demonstrate on
-one), and the ink the camera no longer sees lies under the last wipe, which left it. The
-scripted baseline does the same by itself.
+repetition plans from, the loop takes the paths planned so far, in turn (the first, then
+the second, ..., then the first again), instead of asking the planner. The planner never
+saw a clean table (the teacher does not demonstrate on one), and the ink the camera no
+longer sees lies under the earlier wipes, which left it: the first path was planned for the
+whole stain, the later ones for what was still seen of it. Repeating only the last path,
+a short stroke for a small remnant that the stroke itself has since wiped, left the faint
+ink under the first wipe: on the seed-7 selection scenes of ``experiment paper1`` (15 marker
+scenes, left arm, shipped planner) 1.8 +- 1.6 % of the marker stayed, against 1.1 +- 1.3 %
+with the paths in turn, and 1.3 +- 1.4 % repeating the first. The rule is the loop's, for
+both planners; asked anyway (``--replan-when-clean``), the scripted baseline repeats its last
+path by itself.
 
 The execution is kinematic: the tracker's joint trajectory, played back exactly, with the
 spring-model force. The torque-level force QP in the 1 kHz contact simulation
@@ -256,7 +263,8 @@ class CleanConfig:
             patch) from the planner. The scripted baseline segments the table itself and is
             not affected.
         repeat_when_clean: when the segmentation sees no dirt in the image a repetition plans
-            from, repeat the previous path instead of planning (see the module docstring).
+            from, wipe along the paths planned so far, in turn, instead of planning (see the
+            module docstring).
             On the marker scenes of ``experiment paper1`` a wipe often leaves faint ink
             that the segmentation no longer sees; shown what looks like a clean table, the
             planner wiped elsewhere, and that ink stayed. False always plans.
@@ -329,7 +337,7 @@ class Repetition(NamedTuple):
         execution_error_max: largest distance of the true sponge path from the model's over
             the wipe [m]: the robot's kinematic error, which G does not remove from the hand.
         n_clipped: planned points moved into the reach band by the tracker.
-        repeated: the path is the previous repetition's, because the table looked clean
+        repeated: the path is an earlier repetition's, because the table looked clean
             (``CleanConfig.repeat_when_clean``).
         duration: the wipe's duration, planned from its length [s].
         seconds: wall time of the repetition: render, warp, plan, track, physics, measure [s].
@@ -622,7 +630,8 @@ class CleaningPipeline:
         self.world = TableWorld.from_scene(self.scene)
         self.image = self._observe()
         self._count = 0
-        self._previous: FloatArray | None = None  # the last repetition's planned path
+        self._planned: list[FloatArray] = []  # the paths the planner planned, in order
+        self._repeats = 0  # repetitions that took an earlier path
         self._seen: SegmentedMetrics | None = None  # the segmentation of self.image, once measured
 
     def _observe(self) -> ImageU8:
@@ -660,10 +669,12 @@ class CleaningPipeline:
         """
         start = time.perf_counter()
         image = self.image
-        if self._previous is not None and self.config.repeat_when_clean and self.looks_clean():
-            planned, repeated = self._previous, True
+        if self._planned and self.config.repeat_when_clean and self.looks_clean():
+            planned, repeated = self._planned[self._repeats % len(self._planned)], True
+            self._repeats += 1
         else:
             planned, repeated = self.plan(image), False
+            self._planned.append(planned)
         duration = self._duration(planned)
         height = check_table_height(model_table_height(self.calibration, planned))
         with warnings.catch_warnings():
@@ -676,7 +687,6 @@ class CleaningPipeline:
         force = self.contact.normal_force(self.table_height, true_tool[:, 2])  # the true table
         self.world.wipe(SpongePath(true_tool[:, :2], force))
         self.image = self._observe()
-        self._previous = planned
         self._seen = self.metrics.measure(self.image)
         compared = compare_with_ground_truth(self._seen, self.world)
         weighted = world_metrics(self.world)
@@ -863,7 +873,8 @@ def add_replan_argument(parser: argparse.ArgumentParser) -> None:
         "--replan-when-clean",
         action="store_true",
         help="ask the planner even when the table looks clean (default: a table the segmentation "
-        "sees as clean is wiped again along the previous path, where the faint ink it left lies)",
+        "sees as clean is wiped again along the paths planned so far, in turn, where the faint ink "
+        "they left lies)",
     )
 
 
@@ -894,7 +905,7 @@ def _format_repetition(rep: Repetition, task: str) -> str:
         else f"force {rep.force_min:4.1f}-{rep.force_max:4.1f} N ({100 * rep.in_contact:.0f} % in contact)"
     )
     clipped = f", {rep.n_clipped} points clipped into reach" if rep.n_clipped else ""
-    repeated = ", the last path again (the table looked clean)" if rep.repeated else ""
+    repeated = ", an earlier path again (the table looked clean)" if rep.repeated else ""
     return (
         f"rep {rep.number}: {metric} | {force} | tracking error {1e3 * rep.tracking_error_mean:.2f} mm mean, "
         f"{1e3 * rep.tracking_error_max:.2f} mm max | {rep.seconds:.2f} s{clipped}{repeated}"

@@ -48,7 +48,10 @@ def test_quick_run_writes_the_report_figures_and_json(quick_run: tuple[dict, Pat
         assert e["table_height_m"] == -0.10
     report = (out / "report.md").read_text()
     assert "| marker | learned | plain | 1 |" in report and "20.0 +- 15.0 %" in report
-    assert record["config"]["repeat_when_clean"] is True and "wiped again along the last path" in report
+    assert (
+        record["config"]["repeat_when_clean"] is True
+        and "wiped again along the paths planned so far" in report
+    )
     plain = [e for e in record["experiments"] if e["condition"] == "plain"]
     assert all(set(e["repeated_paths"]) <= {2} for e in plain)  # the first repetition always plans
     for planner in ("learned", "baseline"):

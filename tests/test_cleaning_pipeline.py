@@ -32,6 +32,7 @@ from tableclean.errors import (
     UnknownArmError,
     UnknownRobotError,
 )
+from tableclean.learning.gmm_planner import GmmPlanner
 from tableclean.learning.planner import Planner, load
 from tableclean.robots import ICubArmModel
 from tableclean.sim import random_sweep_scene, save_scene
@@ -47,11 +48,15 @@ def planner() -> Planner[Any]:
 
 
 @pytest.fixture(scope="module")
-def marker_run(planner: Planner[Any]) -> tuple[CleaningPipeline, list[Repetition]]:
-    # The tiny planner learned from 14 demos with the floor in view, and on the table-only image
-    # (the default, made for the shipped planner) it sees none of what it learned: show it all.
+def marker_run() -> tuple[CleaningPipeline, list[Repetition]]:
+    # The tiny planner learned from 28 demos with the floor in view, and on the table-only image
+    # (the default, made for the shipped planner) it sees none of what it learned: show it all,
+    # its input support too (on this scene, shown only its support it wipes nothing).
+    whole = load_gmm_planner(tiny_gmm_checkpoint())
+    assert isinstance(whole, GmmPlanner) and whole.input_support is not None
+    whole.input_support = None
     pipeline = CleaningPipeline(
-        random_table_scene(1, "marker", "right", -0.10), planner, config=CleanConfig(3, table_only=False)
+        random_table_scene(1, "marker", "right", -0.10), whole, config=CleanConfig(3, table_only=False)
     )
     return pipeline, list(pipeline.run().repetitions)
 
@@ -100,10 +105,12 @@ def test_repetitions_record_the_planned_and_executed_paths(
 
 
 def test_same_scene_and_calibration_repeat_exactly(
-    planner: Planner[Any], marker_run: tuple[CleaningPipeline, list[Repetition]]
+    marker_run: tuple[CleaningPipeline, list[Repetition]],
 ) -> None:
     pipeline, reps = marker_run
-    again = CleaningPipeline(pipeline.scene, planner, pipeline.calibration, pipeline.config).repetition()
+    again = CleaningPipeline(
+        pipeline.scene, pipeline.planner, pipeline.calibration, pipeline.config
+    ).repetition()
     assert again.m1_true == reps[0].m1_true
     assert again.m1_segmented == reps[0].m1_segmented
     np.testing.assert_array_equal(again.executed, reps[0].executed)
@@ -230,7 +237,7 @@ class _FirstPathThenAnother:
 
 
 @pytest.mark.parametrize("repeat", [True, False])
-def test_a_table_that_looks_clean_is_wiped_again_along_the_last_path(repeat: bool) -> None:
+def test_a_table_that_looks_clean_is_wiped_again_along_the_earlier_path(repeat: bool) -> None:
     from tableclean.sim.wipe_teacher import TeacherConfig, demonstrate
 
     scene = random_table_scene(5, "marker", "right", -0.10)
@@ -249,3 +256,18 @@ def test_a_table_that_looks_clean_is_wiped_again_along_the_last_path(repeat: boo
         assert planner.calls == 3
         assert reps[2].m1_true > 0.9 * reps[0].m1_true  # the planner's other path misses it
     assert pipeline.looks_clean()
+
+
+def test_the_earlier_paths_are_wiped_again_in_turn() -> None:
+    from tableclean.sim.wipe_teacher import TeacherConfig, demonstrate
+
+    scene = random_table_scene(5, "marker", "right", -0.10)
+    wipe = np.asarray(demonstrate(scene, np.random.default_rng(0), TeacherConfig(variability=0.0)).points)
+    beside = wipe + np.array([0.0, 0.08])
+    planner = _FirstPathThenAnother(beside, wipe)  # misses the stain, then wipes it
+    reps = CleaningPipeline(scene, planner, config=CleanConfig(5)).run().repetitions
+    assert reps[0].m1_segmented > 50.0 and reps[1].m1_segmented == 0.0  # the table looks clean after two
+    assert [r.repeated for r in reps] == [False, False, True, True, True] and planner.calls == 2
+    for rep, path in zip(reps, (beside, wipe, beside, wipe, beside), strict=True):
+        np.testing.assert_array_equal(rep.planned, path)
+    assert reps[3].m1_true < 0.5 * reps[1].m1_true  # the wipe again takes the faint ink it left
