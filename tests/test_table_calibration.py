@@ -16,14 +16,17 @@ from tableclean.errors import (
     TableNotInViewError,
 )
 from tableclean.robots import ICubArmModel
+from tableclean.robots.icub import ICUB_REACH_X, ICUB_REACH_Y
 from tableclean.sim import CalibrationWorld, KinematicErrors, MarkerMeasurement, PlanarRenderer, TableTexture
 from tableclean.vision import (
     SCHEMA_VERSION,
+    VIRTUAL_FRAME,
     MarkerView,
     PinholeCamera,
     TableCalibration,
     TableMarkers,
     VirtualCamera,
+    apply_homography,
     calibrate_table,
     marker_errors,
 )
@@ -80,6 +83,17 @@ def test_the_same_g_holds_in_ten_other_postures(
         assert len(before) >= 4
         assert before.mean() > 3.0
         assert after.mean() < 1.5, (np.rad2deg(q[:3]), after)
+
+
+def test_without_errors_g_leaves_the_reach_band_where_it_is(left: ICubArmModel) -> None:
+    # G's entries may sit far from the identity's (a scale about a point in the band and a
+    # shift cancel there), so the check is what G does to the band's pixels, not its entries.
+    cal = CalibrationWorld(left, HEIGHT, errors=KinematicErrors(), eye="left").calibrate(views=3)
+    assert cal.mean_error_before < 0.5  # nothing to correct: detection noise only
+    xs, ys = np.meshgrid(np.linspace(*ICUB_REACH_X, 15), np.linspace(*ICUB_REACH_Y["left"], 15))
+    band = np.asarray(VIRTUAL_FRAME.table_to_pixels(np.column_stack([xs.ravel(), ys.ravel()])))
+    moved = np.linalg.norm(apply_homography(cal.G, band) - band, axis=1)
+    assert moved.max() < 1.0, moved.max()  # under 1 px (4.2 mm) anywhere in the band
 
 
 def test_several_views_are_fitted_together(
