@@ -320,6 +320,7 @@ def _generate(args: argparse.Namespace) -> int:
                     lentil_strokes=args.lentil_strokes,
                     lentil_shortfall=args.lentil_shortfall,
                     fixed_axis_sign=args.fixed_axis_sign,
+                    extra_strokes=args.extra_strokes,
                 ),
                 followup_fraction=args.followups,
                 followup_passes=args.followup_passes,
@@ -744,6 +745,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="the wipe teacher's strokes run along the stain's long axis pointed to +x, so every wipe "
         "starts at the stain's end of lesser x (default: the sign the SVD gives, which across scenes "
         "picks either end as if at random)",
+    )
+    gen.add_argument(
+        "--extra-strokes",
+        type=int,
+        metavar="N",
+        default=TeacherConfig().extra_strokes,
+        help="the wipe teacher adds up to N marker strokes at random beyond the fewest that cover the "
+        "stain (default 2; 0: a teacher with a habit, whose stroke count the stain decides)",
     )
     gen.add_argument(
         "--table-only",

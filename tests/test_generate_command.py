@@ -60,6 +60,7 @@ def test_generate_with_followups_a_habitual_teacher_and_table_only_images_record
     args = ["generate", "--task", "wipe-marker", "--count", "2", "--out", str(out), "--workers", "1"]
     options = ["--followups", "1", "--followup-passes", "3", "--reverse-probability", "0", "--table-only"]
     options += ["--lentil-strokes", "1", "--lentil-shortfall", "0", "--fixed-axis-sign"]
+    options += ["--extra-strokes", "0"]
     assert main([*args, *options, "--no-progress"]) == 0
     with DemoDataset(out, WipeDemo) as dataset:
         assert dataset.settings["followup_fraction"] == 1.0 and dataset.settings["followup_passes"] == 3
@@ -68,9 +69,12 @@ def test_generate_with_followups_a_habitual_teacher_and_table_only_images_record
         assert dataset.settings["teacher"]["lentil_strokes"] == 1
         assert dataset.settings["teacher"]["lentil_shortfall"] == 0.0
         assert dataset.settings["teacher"]["fixed_axis_sign"] is True
+        assert dataset.settings["teacher"]["extra_strokes"] == 0
     capsys.readouterr()
     assert main([*args, "--lentil-shortfall", "-0.01", "--no-progress"]) == 2
     assert "TeacherConfig.lentil_shortfall must be finite and >= 0" in capsys.readouterr().err
+    assert main([*args, "--extra-strokes", "11", "--no-progress"]) == 2
+    assert "TeacherConfig.extra_strokes must be in [0, 10]" in capsys.readouterr().err
     # resuming with other settings is refused: the set would mix two kinds of demos
     assert main([*args[:4], "3", *args[5:], "--no-progress"]) == 2
     assert "settings" in capsys.readouterr().err

@@ -107,6 +107,28 @@ def test_a_fixed_axis_sign_points_every_stroke_axis_to_plus_x() -> None:
     assert 4 < minus_x < 20, minus_x
 
 
+def test_without_extra_strokes_the_stain_decides_the_count_and_the_mean_keeps_the_strokes() -> None:
+    """Random extra strokes shift every turn in time, so the mean of such demos (what GMR
+    regresses to) loses much of the back-and-forth; with ``extra_strokes`` 0 the count is the
+    fewest that cover the stain at the drawn overlap, and the mean keeps most of a demo's extent."""
+
+    def extent(points: np.ndarray) -> float:
+        return float(np.sqrt(((points - points.mean(axis=0)) ** 2).sum(axis=1).mean()))
+
+    habit = TeacherConfig(reverse_probability=0.0, fixed_axis_sign=True)
+    kept: dict[int, float] = {}
+    for extra in (2, 0):
+        config = replace(habit, extra_strokes=extra)
+        ratios = []
+        for seed in range(8):
+            scene = random_marker_scene(seed)
+            paths = [marker_wipe(scene, np.random.default_rng([seed, k]), config) for k in range(20)]
+            mean = np.mean([p.points for p in paths], axis=0)
+            ratios.append(extent(mean) / np.mean([extent(p.points) for p in paths]))
+        kept[extra] = float(np.mean(ratios))
+    assert kept[0] > 0.8 and kept[2] < kept[0] - 0.15, kept
+
+
 def test_zero_variability_gives_the_same_demonstration_every_time() -> None:
     nominal = TeacherConfig(variability=0.0)
     for make, scene in ((marker_wipe, random_marker_scene(3)), (lentil_drag, random_lentil_scene(3))):
