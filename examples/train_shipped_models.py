@@ -76,7 +76,9 @@ DAGGER_TEACHER_OPTIONS = "--lentil-shortfall 0"
 #: second round wiped the marker better and dragged the lentils worse than the first (twice), as its
 #: follow-ups show only the tables the first round leaves.
 AGGREGATED_FROM = 1
-#: From this round on the marker teacher points the stain's long axis to +x (``--fixed-axis-sign``).
+#: From this round on the marker teacher points the stain's long axis to +x (``--fixed-axis-sign``)
+#: and wipes with the fewest strokes that cover the stain (``--extra-strokes 0``: random extra
+#: strokes move every turn in time, and the mean of such demos keeps 0.59 of a demo's extent).
 #: The SVD's sign of that axis is not the stain's shape: on the experiment's scenes, the earlier
 #: rounds' planner planned short strokes at the stain's centre (the spread of its path 0.2-0.8 cm
 #: against 1.9 cm for the mean of 20 demos of the scene), as similar images showed wipes from
@@ -90,7 +92,7 @@ def gmm_rounds(dagger_rounds: int) -> dict[str, str]:
     names = [f"gmm_small_round{k}" for k in range(dagger_rounds)] + ["gmm_small"]
     rounds = {names[0]: TEACHER_OPTIONS}
     for k, (previous, name) in enumerate(itertools.pairwise(names), start=1):
-        habit = " --fixed-axis-sign" if k >= FIXED_AXIS_FROM else ""
+        habit = " --fixed-axis-sign --extra-strokes 0" if k >= FIXED_AXIS_FROM else ""
         rounds[name] = (
             f"{TEACHER_OPTIONS} {DAGGER_TEACHER_OPTIONS}{habit} --followup-passes 4 --followup-planner "
             f"{previous}.pt"

@@ -84,10 +84,13 @@ PAPER1_RESULTS = {"marker": (20.0, 15.0), "lentils": (0.115, 0.05)}
 TARGETS = {"marker": 10.0, "lentils": 0.06}
 #: Offset of the scene seeds from the experiment seed, so they differ from the data sets' seeds.
 SCENE_SEED_OFFSET = 50_000
-#: The teacher drawn beside the planner in Figs. 8 and 10: the shipped model's, with a habit (it
-#: always starts a wipe at the same end and drags lentils in one stroke, always to the end;
-#: ``TEACHER_OPTIONS`` and ``DAGGER_TEACHER_OPTIONS`` of ``examples/train_shipped_models.py``).
-OVERLAY_TEACHER = TeacherConfig(reverse_probability=0.0, lentil_strokes=1, lentil_shortfall=0.0)
+#: The teacher drawn beside the planner in Figs. 8 and 10: the shipped model's last round's, with
+#: habits (it always starts a wipe at the stain's end of lesser x, with the fewest strokes that
+#: cover it, and drags lentils in one stroke, always to the end; ``TEACHER_OPTIONS``,
+#: ``DAGGER_TEACHER_OPTIONS`` and the last round's options of ``examples/train_shipped_models.py``).
+OVERLAY_TEACHER = TeacherConfig(
+    reverse_probability=0.0, lentil_strokes=1, lentil_shortfall=0.0, fixed_axis_sign=True, extra_strokes=0
+)
 #: Half the sponge's depth [m]: how far beyond the hand the lentils it pushes lie (sponge 6 x 4 cm).
 SPONGE_HALF_DEPTH = TeacherConfig().sponge_depth / 2
 

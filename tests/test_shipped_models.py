@@ -7,8 +7,9 @@ DAgger rounds: gmm_small_round0, 1 and 2, then gmm_small. A round's follow-up de
 the tables the round before it leaves, so its validation set is made with that planner again,
 and after round 0 the lentil teacher always drags to the end (``--lentil-shortfall 0``). From
 round 2 on a round trains on its set and the earlier rounds' from round 1, merged (DAgger's
-aggregation). gmm_small's marker teacher points the stroke axis to +x (``--fixed-axis-sign``),
-so it takes only the lentil demos of rounds 1 and 2.
+aggregation). gmm_small's marker teacher points the stroke axis to +x (``--fixed-axis-sign``)
+and wipes with the fewest strokes that cover the stain (``--extra-strokes 0``), so it takes only
+the lentil demos of rounds 1 and 2.
 """
 
 from __future__ import annotations
@@ -93,7 +94,7 @@ def test_shipped_models_are_small_and_carry_their_settings() -> None:
     planners, own_sets = {}, {}
     for earlier, name in itertools.pairwise(GMM_ROUNDS):
         record = _record(name)
-        habit = " --fixed-axis-sign" if name == "gmm_small" else ""
+        habit = " --fixed-axis-sign --extra-strokes 0" if name == "gmm_small" else ""
         dagger = f"--followup-passes 4 --followup-planner {earlier}.pt"
         options = f"{TEACHER_OPTIONS} --lentil-shortfall 0{habit} {dagger}"
         assert record["validation"]["generate_options"] == options
@@ -105,6 +106,7 @@ def test_shipped_models_are_small_and_carry_their_settings() -> None:
         # its lentil teacher always drags to the end; round 0's stopped up to 2 cm short at random
         assert own["teacher"]["lentil_shortfall"] == 0.0 and own["followup_passes"] == 4
         assert own["teacher"].get("fixed_axis_sign", False) == (name == "gmm_small")
+        assert own["teacher"]["extra_strokes"] == (0 if name == "gmm_small" else 2)
         planners[name] = f"gmm weights sha256:{load(MODELS / f'{earlier}.pt').weights_checksum()}"
         assert own["followup_planner"] == planners[name]
     # rounds 2 and 3 aggregate from round 1's set, each distinct demo once; gmm_small, whose marker
