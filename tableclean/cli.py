@@ -752,7 +752,7 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="N",
         default=TeacherConfig().extra_strokes,
         help="the wipe teacher adds up to N marker strokes at random beyond the fewest that cover the "
-        "stain (default 2; 0: a teacher with a habit, whose stroke count the stain decides)",
+        "stain (default 2; 0: a teacher with a habit, who always wipes with the fewest)",
     )
     gen.add_argument(
         "--table-only",

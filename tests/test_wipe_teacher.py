@@ -107,7 +107,7 @@ def test_a_fixed_axis_sign_points_every_stroke_axis_to_plus_x() -> None:
     assert 4 < minus_x < 20, minus_x
 
 
-def test_without_extra_strokes_the_stain_decides_the_count_and_the_mean_keeps_the_strokes() -> None:
+def test_without_extra_strokes_the_mean_of_the_demos_keeps_their_strokes() -> None:
     """Random extra strokes shift every turn in time, so the mean of such demos (what GMR
     regresses to) loses much of the back-and-forth; with ``extra_strokes`` 0 the count is the
     fewest that cover the stain at the drawn overlap, and the mean keeps most of a demo's extent."""
