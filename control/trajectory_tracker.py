@@ -26,6 +26,16 @@ The motion starts at the current configuration: a minimum-jerk joint motion to
 a point ``approach_height`` above the first sample, a straight descent, then the
 wipe. The result passes :func:`~tableclean.control.command_safety.check_joint_trajectory`
 before it is returned.
+
+**Other approach postures.** The QP is local: from the posture its approach
+placement finds, a wipe can slide into one where several joints sit on their
+bounds and the tool falls behind (the iCub's left arm at -0.15 m, near
+(-0.20, -0.05) m: 8.5 mm on a 5 mm circle). A wipe whose tool misses a sample by
+more than ``retry_error`` is tracked again with the approach placed from each of
+a fixed set of seeded postures inside the limits, in turn, until one does not
+miss; the best is returned. Such an approach must keep the tool above the
+descent's start, so it cannot swing the tool through the table. Wipes that
+track the first time are never touched.
 """
 
 from __future__ import annotations
@@ -49,7 +59,7 @@ from tableclean.control.tool_placement import (
     tilt_target,
     yaw_rotation,
 )
-from tableclean.errors import OutOfReachError, TrackingError, TrajectoryInputError
+from tableclean.errors import OutOfReachError, TrackingError, TrajectoryInputError, UnsafeCommandError
 from tableclean.robots.robot_model import RobotModel
 
 FloatArray = NDArray[np.float64]
@@ -111,6 +121,9 @@ class TrackerConfig:
             a report), or ``refuse`` them with :class:`OutOfReachError`.
         height_margin: table heights up to this far outside the workspace's range are
             accepted [m]; farther ones are refused.
+        retry_error: a wipe whose tool misses a sample by more than this [m] is tracked
+            again from other approach postures (module docstring).
+        retry_postures: how many seeded postures those retries try at most.
     """
 
     iterations_per_sample: int = 8
@@ -123,6 +136,8 @@ class TrackerConfig:
     descent_speed: float = 0.05
     out_of_reach: Literal["clip", "refuse"] = "clip"
     height_margin: float = 0.02
+    retry_error: float = 2e-3
+    retry_postures: int = 8
 
 
 class ClipReport(NamedTuple):
@@ -155,6 +170,8 @@ class TrackedTrajectory(NamedTuple):
         safety: margins from the safety check.
         tick_seconds: (M,) wall time of the QP steps of each sample [s]; 0 in the
             joint-space approach.
+        retries: how many other approach postures were tracked (0: the first did not
+            miss by more than ``TrackerConfig.retry_error``).
     """
 
     t: FloatArray
@@ -170,6 +187,7 @@ class TrackedTrajectory(NamedTuple):
     clip: ClipReport
     safety: SafetyReport
     tick_seconds: FloatArray
+    retries: int = 0
 
     @property
     def wipe(self) -> slice:
@@ -224,6 +242,23 @@ def _braking_scalar(distance: float, a_step: float) -> float:
     return a_step * (math.sqrt(1.0 + 2.0 * max(distance, 0.0) / a_step) - 1.0)
 
 
+def seeded_postures(robot: RobotModel, count: int, seed: int = 0) -> tuple[FloatArray, ...]:
+    """``count`` fixed postures for :class:`TrajectoryTracker`'s retries: uniform in the
+    middle 70 % of every joint's range, drawn with ``seed``, keeping those that meet the
+    robot's joint inequalities (at most 100 draws a posture)."""
+    rng = np.random.default_rng(seed)
+    lo, hi = robot.limits.lower, robot.limits.upper
+    rows = robot.joint_inequalities
+    postures: list[FloatArray] = []
+    for _ in range(100 * count):
+        if len(postures) == count:
+            break
+        q = lo + rng.uniform(0.15, 0.85, robot.nq) * (hi - lo)
+        if (rows.A @ q <= rows.b).all():
+            postures.append(q)
+    return tuple(postures)
+
+
 class TrajectoryTracker:
     """Tracks table paths for one robot with a reused placo solver.
 
@@ -270,6 +305,7 @@ class TrajectoryTracker:
         self._force = solver.add_joint_space_half_spaces_constraint(self._force_rows, np.zeros(2))
         self._force.configure("contact_force_band", "hard", 1.0)
         self._solver = solver
+        self._retry_postures = seeded_postures(robot, cfg.retry_postures)
 
     # --- input checks ------------------------------------------------------------
 
@@ -359,14 +395,53 @@ class TrajectoryTracker:
         h = self._checked_height(table_height)
         step = self._checked_dt(len(xy), duration, dt)
         q0 = robot.check_q(robot.neutral() if q_start is None else q_start, name="q_start")
-
         z_contact = self.contact.target_height(h)
         first = np.array([xy[0, 0], xy[0, 1], z_contact])
         above = first + np.array([0.0, 0.0, cfg.approach_height])
         yaw0 = None if yaw is None else float(yaw[0])
-        q_above = self._placer.place(above, yaw=yaw0, q_start=q0).q
-        approach = minimum_jerk(q0, np.clip(q_above, self._lo, self._hi), robot, step)
+        best = self._track_after(self._approach(q0, q0, above, yaw0, step), xy, yaw, h, step, clip)
+        worst = float(best.position_errors[best.wipe].max())
+        retries = 0
+        for seed in self._retry_postures:
+            if worst <= cfg.retry_error:
+                break
+            retries += 1
+            try:  # a retry that fails leaves the first result as it is
+                approach = self._approach(q0, seed, above, yaw0, step)
+                lowest = min(robot.tool_pose(q)[2, 3] for q in approach)
+                if lowest < above[2] - 1e-3:  # it would swing the tool down toward the table
+                    continue
+                candidate = self._track_after(approach, xy, yaw, h, step, clip)
+            except (TrackingError, UnsafeCommandError, RuntimeError):
+                continue
+            error = float(candidate.position_errors[candidate.wipe].max())
+            if error < worst:
+                best, worst = candidate, error
+        return best._replace(retries=retries)
 
+    def _approach(
+        self, q0: FloatArray, placement_start: FloatArray, above: FloatArray, yaw: float | None, step: float
+    ) -> FloatArray:
+        """The minimum-jerk joint motion from ``q0`` to the tool at ``above``, placed by
+        IK started from ``placement_start``."""
+        q_above = self._placer.place(above, yaw=yaw, q_start=placement_start).q
+        return minimum_jerk(q0, np.clip(q_above, self._lo, self._hi), self.robot, step)
+
+    def _track_after(
+        self,
+        approach: FloatArray,
+        xy: FloatArray,
+        yaw: FloatArray | None,
+        h: float,
+        step: float,
+        clip: ClipReport,
+    ) -> TrackedTrajectory:
+        """The descent from the end of ``approach`` and the wipe, checked and reported."""
+        robot, cfg = self.robot, self.config
+        q0 = approach[0]
+        z_contact = self.contact.target_height(h)
+        first = np.array([xy[0, 0], xy[0, 1], z_contact])
+        above = first + np.array([0.0, 0.0, cfg.approach_height])
         n_descent = max(2, math.ceil(cfg.approach_height / (cfg.descent_speed * step)))
         s = np.linspace(0.0, 1.0, n_descent + 1)[1:, None]
         s = 10 * s**3 - 15 * s**4 + 6 * s**5

@@ -63,6 +63,35 @@ def test_kuka_brush_follows_a_given_yaw() -> None:
     assert np.median(result.position_errors[result.wipe]) < 1e-3
 
 
+def test_a_wipe_that_falls_behind_is_tracked_again_from_other_approach_postures() -> None:
+    """The left arm at -0.15 m, a 5 mm circle at (-0.20, -0.05) m: from the home posture's
+    approach the wipe slides into a posture with joints on their bounds and falls 8.5 mm behind."""
+    robot = ROBOTS["left"]
+    t = np.linspace(0.0, 2.0 * np.pi, 100)
+    path = np.column_stack([-0.20 + 0.005 * np.cos(t), -0.05 + 0.005 * np.sin(t)])
+    first_only = TrajectoryTracker(robot, config=TrackerConfig(retry_postures=0))
+    once = first_only.track(path, -0.15, duration=2.0)
+    assert once.retries == 0 and once.position_errors[once.wipe].max() > 5e-3
+    result = TRACKERS["left"].track(path, -0.15, duration=2.0)
+    assert 1 <= result.retries <= TrackerConfig().retry_postures
+    assert result.position_errors[result.wipe].max() < 1e-3
+    # the same start, the same limits, and an approach that keeps the tool above the descent
+    np.testing.assert_array_equal(result.q[0], robot.neutral())
+    assert np.all(result.q >= robot.limits.lower) and np.all(result.q <= robot.limits.upper)
+    assert np.all(robot.joint_inequalities.violation(result.q) <= 0.0)
+    descent_start = result.target_positions[result.wipe_start, 2] + TrackerConfig().approach_height
+    approach = result.tool_positions[: np.argmax(result.tick_seconds > 0), 2]
+    assert approach.min() >= descent_start - 1e-3
+    # a wipe that tracks the first time is left as it is
+    middle = circle(robot)
+    plain = TRACKERS["left"].track(middle, -0.15, duration=10.0)
+    alone = TrajectoryTracker(robot, config=TrackerConfig(retry_postures=0)).track(
+        middle, -0.15, duration=10.0
+    )
+    assert plain.retries == 0
+    np.testing.assert_array_equal(plain.q, alone.q)
+
+
 def test_first_sample_is_the_current_configuration_and_motion_starts_at_rest() -> None:
     robot = ROBOTS["right"]
     q_start = robot.neutral()
