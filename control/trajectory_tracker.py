@@ -170,7 +170,7 @@ class TrackedTrajectory(NamedTuple):
         safety: margins from the safety check.
         tick_seconds: (M,) wall time of the QP steps of each sample [s]; 0 in the
             joint-space approach.
-        retries: how many other approach postures were tracked (0: the first did not
+        retries: how many other approach postures were tried (0: the first did not
             miss by more than ``TrackerConfig.retry_error``).
     """
 
