@@ -32,7 +32,8 @@ placement finds, a wipe can slide into one where several joints sit on their
 bounds and the tool falls behind (the iCub's left arm at -0.15 m, near
 (-0.20, -0.05) m: 8.5 mm on a 5 mm circle). A wipe whose tool misses a sample by
 more than ``retry_error`` is tracked again with the approach placed from each of
-a fixed set of seeded postures inside the limits, in turn, until one does not
+a fixed set of seeded postures inside the limits (``retry_postures`` of them,
+:data:`CLOSED_LOOP_RETRIES` in the closed loops), in turn, until one does not
 miss; the best is returned. Such an approach must keep the tool above the
 descent's start, so it cannot swing the tool through the table. Wipes that
 track the first time are never touched.
@@ -123,7 +124,9 @@ class TrackerConfig:
             accepted [m]; farther ones are refused.
         retry_error: a wipe whose tool misses a sample by more than this [m] is tracked
             again from other approach postures (module docstring).
-        retry_postures: how many seeded postures those retries try at most.
+        retry_postures: how many seeded postures those retries try at most; 0 tracks
+            once. The closed loops use :data:`CLOSED_LOOP_RETRIES`; the demo recorder
+            tracks once, as the shipped data sets were made.
     """
 
     iterations_per_sample: int = 8
@@ -137,7 +140,12 @@ class TrackerConfig:
     out_of_reach: Literal["clip", "refuse"] = "clip"
     height_margin: float = 0.02
     retry_error: float = 2e-3
-    retry_postures: int = 8
+    retry_postures: int = 0
+
+
+#: ``TrackerConfig.retry_postures`` of the closed loops (``clean``, ``sweep``, the experiments
+#: and the viewer's replays): a wipe that falls behind is tracked again from up to 8 postures.
+CLOSED_LOOP_RETRIES = 8
 
 
 class ClipReport(NamedTuple):
@@ -399,7 +407,8 @@ class TrajectoryTracker:
         first = np.array([xy[0, 0], xy[0, 1], z_contact])
         above = first + np.array([0.0, 0.0, cfg.approach_height])
         yaw0 = None if yaw is None else float(yaw[0])
-        best = self._track_after(self._approach(q0, q0, above, yaw0, step), xy, yaw, h, step, clip)
+        first_approach = self._approach(q0, q0, above, yaw0, step)
+        best = self._track_after(first_approach, first, above, xy, yaw, h, step, clip)
         worst = float(best.position_errors[best.wipe].max())
         retries = 0
         for seed in self._retry_postures:
@@ -411,7 +420,7 @@ class TrajectoryTracker:
                 lowest = min(robot.tool_pose(q)[2, 3] for q in approach)
                 if lowest < above[2] - 1e-3:  # it would swing the tool down toward the table
                     continue
-                candidate = self._track_after(approach, xy, yaw, h, step, clip)
+                candidate = self._track_after(approach, first, above, xy, yaw, h, step, clip)
             except (TrackingError, UnsafeCommandError, RuntimeError):
                 continue
             error = float(candidate.position_errors[candidate.wipe].max())
@@ -430,18 +439,19 @@ class TrajectoryTracker:
     def _track_after(
         self,
         approach: FloatArray,
+        first: FloatArray,
+        above: FloatArray,
         xy: FloatArray,
         yaw: FloatArray | None,
         h: float,
         step: float,
         clip: ClipReport,
     ) -> TrackedTrajectory:
-        """The descent from the end of ``approach`` and the wipe, checked and reported."""
+        """The descent from ``above`` (where ``approach`` ends) to ``first``, the first
+        sample at the contact height, and the wipe, checked and reported."""
         robot, cfg = self.robot, self.config
         q0 = approach[0]
-        z_contact = self.contact.target_height(h)
-        first = np.array([xy[0, 0], xy[0, 1], z_contact])
-        above = first + np.array([0.0, 0.0, cfg.approach_height])
+        z_contact = first[2]
         n_descent = max(2, math.ceil(cfg.approach_height / (cfg.descent_speed * step)))
         s = np.linspace(0.0, 1.0, n_descent + 1)[1:, None]
         s = 10 * s**3 - 15 * s**4 + 6 * s**5

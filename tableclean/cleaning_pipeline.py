@@ -69,7 +69,12 @@ import numpy as np
 import torch
 from numpy.typing import NDArray
 
-from tableclean.control.trajectory_tracker import SpongeContact, TrackerConfig, TrajectoryTracker
+from tableclean.control.trajectory_tracker import (
+    CLOSED_LOOP_RETRIES,
+    SpongeContact,
+    TrackerConfig,
+    TrajectoryTracker,
+)
 from tableclean.errors import (
     CalibrationFileError,
     CheckpointError,
@@ -598,7 +603,9 @@ class CleaningPipeline:
         self.planner = planner
         self.robot = ICubArmModel(scene.arm)
         self.contact = SpongeContact()
-        self.tracker = TrajectoryTracker(self.robot, self.contact)
+        self.tracker = TrajectoryTracker(
+            self.robot, self.contact, TrackerConfig(retry_postures=CLOSED_LOOP_RETRIES)
+        )
         self.renderer = SceneRenderer(scene, model=self.robot)
         self._on_table = table_mask_virtual(scene.table, inset_px=0.0)
         if calibration is None:

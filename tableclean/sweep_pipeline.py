@@ -43,7 +43,12 @@ from tableclean.cleaning_pipeline import (
     load_planner_of_kind,
     planner_checkpoint_help,
 )
-from tableclean.control.trajectory_tracker import TrackedTrajectory, TrajectoryTracker
+from tableclean.control.trajectory_tracker import (
+    CLOSED_LOOP_RETRIES,
+    TrackedTrajectory,
+    TrackerConfig,
+    TrajectoryTracker,
+)
 from tableclean.errors import CheckpointError, OutOfReachError, SceneError, TrajectoryInputError
 from tableclean.learning.planner import Planner, PlanOptions
 from tableclean.robots import load_robot
@@ -240,7 +245,7 @@ class SweepPipeline:
         self.start = np.asarray(teacher.home, dtype=float)
         self.goal = np.array([goal_xy[0], goal_xy[1], teacher.goal[2]])
         self.duration = self.config.tau * teacher.tau
-        self.tracker = TrajectoryTracker(self.robot)
+        self.tracker = TrajectoryTracker(self.robot, config=TrackerConfig(retry_postures=CLOSED_LOOP_RETRIES))
 
     def track(self, planned: FloatArray) -> tuple[TrackedTrajectory, FloatArray]:
         """Track a planned brush path over the sweep's duration, on the table.

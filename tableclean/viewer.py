@@ -1172,13 +1172,20 @@ class CleaningReplayer:
     """
 
     def __init__(self, scene: TableScene) -> None:
-        from tableclean.control.trajectory_tracker import SpongeContact, TrajectoryTracker
+        from tableclean.control.trajectory_tracker import (
+            CLOSED_LOOP_RETRIES,
+            SpongeContact,
+            TrackerConfig,
+            TrajectoryTracker,
+        )
         from tableclean.sim.scene_rendering import SceneRenderer
 
         self.scene = scene
         self.robot = ICubArmModel(scene.arm)
         self.contact = SpongeContact()
-        self.tracker = TrajectoryTracker(self.robot, self.contact)
+        self.tracker = TrajectoryTracker(
+            self.robot, self.contact, TrackerConfig(retry_postures=CLOSED_LOOP_RETRIES)
+        )
         self.renderer = SceneRenderer(scene, model=self.robot)
         self.world = TableWorld.from_scene(scene)
         self.q_home = self.robot.neutral()
@@ -1304,7 +1311,7 @@ def sweep_step(outcome: SweepOutcome) -> ReplayStep:
     Raises:
         ViewerError: the replay does not reproduce the outcome.
     """
-    from tableclean.control.trajectory_tracker import TrajectoryTracker
+    from tableclean.control.trajectory_tracker import CLOSED_LOOP_RETRIES, TrackerConfig, TrajectoryTracker
     from tableclean.robots.kuka_lwr import KukaLwrModel
     from tableclean.sim.sweep_teacher import SweepTeacherConfig
 
@@ -1313,9 +1320,8 @@ def sweep_step(outcome: SweepOutcome) -> ReplayStep:
     duration = outcome.tau * SweepTeacherConfig().tau  # as SweepPipeline times it
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
-        tracked = TrajectoryTracker(robot).track(
-            outcome.planned, scene.table.height, dt=duration / (len(outcome.planned) - 1)
-        )
+        tracker = TrajectoryTracker(robot, config=TrackerConfig(retry_postures=CLOSED_LOOP_RETRIES))
+        tracked = tracker.track(outcome.planned, scene.table.height, dt=duration / (len(outcome.planned) - 1))
     wipe = tracked.q[tracked.wipe]
     tool = np.array([robot.tool_pose(q) for q in wipe])
     executed = np.column_stack([tool[:, 0, 3], tool[:, 1, 3], np.arctan2(tool[:, 1, 0], tool[:, 0, 0])])

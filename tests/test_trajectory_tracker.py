@@ -10,6 +10,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from tableclean.control import SpongeContact, TrackerConfig, TrajectoryTracker
+from tableclean.control.trajectory_tracker import CLOSED_LOOP_RETRIES
 from tableclean.errors import OutOfReachError, TableCleanError, TrajectoryInputError
 from tableclean.robots import ICubArmModel, KukaLwrModel
 
@@ -69,11 +70,11 @@ def test_a_wipe_that_falls_behind_is_tracked_again_from_other_approach_postures(
     robot = ROBOTS["left"]
     t = np.linspace(0.0, 2.0 * np.pi, 100)
     path = np.column_stack([-0.20 + 0.005 * np.cos(t), -0.05 + 0.005 * np.sin(t)])
-    first_only = TrajectoryTracker(robot, config=TrackerConfig(retry_postures=0))
-    once = first_only.track(path, -0.15, duration=2.0)
+    once = TRACKERS["left"].track(path, -0.15, duration=2.0)  # the default tracks once
     assert once.retries == 0 and once.position_errors[once.wipe].max() > 5e-3
-    result = TRACKERS["left"].track(path, -0.15, duration=2.0)
-    assert 1 <= result.retries <= TrackerConfig().retry_postures
+    retrying = TrajectoryTracker(robot, config=TrackerConfig(retry_postures=CLOSED_LOOP_RETRIES))
+    result = retrying.track(path, -0.15, duration=2.0)
+    assert 1 <= result.retries <= CLOSED_LOOP_RETRIES
     assert result.position_errors[result.wipe].max() < 1e-3
     # the same start, the same limits, and an approach that keeps the tool above the descent
     np.testing.assert_array_equal(result.q[0], robot.neutral())
@@ -84,10 +85,8 @@ def test_a_wipe_that_falls_behind_is_tracked_again_from_other_approach_postures(
     assert approach.min() >= descent_start - 1e-3
     # a wipe that tracks the first time is left as it is
     middle = circle(robot)
-    plain = TRACKERS["left"].track(middle, -0.15, duration=10.0)
-    alone = TrajectoryTracker(robot, config=TrackerConfig(retry_postures=0)).track(
-        middle, -0.15, duration=10.0
-    )
+    plain = retrying.track(middle, -0.15, duration=10.0)
+    alone = TRACKERS["left"].track(middle, -0.15, duration=10.0)
     assert plain.retries == 0
     np.testing.assert_array_equal(plain.q, alone.q)
 
