@@ -33,7 +33,7 @@ bounds and the tool falls behind (the iCub's left arm at -0.15 m, near
 (-0.20, -0.05) m: 8.5 mm on a 5 mm circle). A wipe whose tool misses a sample by
 more than ``retry_error`` is tracked again with the approach placed from each of
 a fixed set of seeded postures inside the limits (``retry_postures`` of them,
-:data:`CLOSED_LOOP_RETRIES` in the closed loops), in turn, until one does not
+:data:`CLOSED_LOOP_TRACKING` in the closed loops), in turn, until one does not
 miss; the best is returned. Such an approach must keep the tool above the
 descent's start, so it cannot swing the tool through the table. Wipes that
 track the first time are never touched.
@@ -125,7 +125,7 @@ class TrackerConfig:
         retry_error: a wipe whose tool misses a sample by more than this [m] is tracked
             again from other approach postures (module docstring).
         retry_postures: how many seeded postures those retries try at most; 0 tracks
-            once. The closed loops use :data:`CLOSED_LOOP_RETRIES`; the demo recorder
+            once. The closed loops use :data:`CLOSED_LOOP_TRACKING`; the demo recorder
             tracks once, as the shipped data sets were made.
     """
 
@@ -143,9 +143,9 @@ class TrackerConfig:
     retry_postures: int = 0
 
 
-#: ``TrackerConfig.retry_postures`` of the closed loops (``clean``, ``sweep``, the experiments
-#: and the viewer's replays): a wipe that falls behind is tracked again from up to 8 postures.
-CLOSED_LOOP_RETRIES = 8
+#: The tracker settings of the closed loops (``clean``, ``sweep``, the experiments and the
+#: viewer's replays): a wipe that falls behind is tracked again from up to 8 postures.
+CLOSED_LOOP_TRACKING = TrackerConfig(retry_postures=8)
 
 
 class ClipReport(NamedTuple):

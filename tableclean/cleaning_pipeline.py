@@ -70,7 +70,7 @@ import torch
 from numpy.typing import NDArray
 
 from tableclean.control.trajectory_tracker import (
-    CLOSED_LOOP_RETRIES,
+    CLOSED_LOOP_TRACKING,
     SpongeContact,
     TrackerConfig,
     TrajectoryTracker,
@@ -603,9 +603,7 @@ class CleaningPipeline:
         self.planner = planner
         self.robot = ICubArmModel(scene.arm)
         self.contact = SpongeContact()
-        self.tracker = TrajectoryTracker(
-            self.robot, self.contact, TrackerConfig(retry_postures=CLOSED_LOOP_RETRIES)
-        )
+        self.tracker = TrajectoryTracker(self.robot, self.contact, CLOSED_LOOP_TRACKING)
         self.renderer = SceneRenderer(scene, model=self.robot)
         self._on_table = table_mask_virtual(scene.table, inset_px=0.0)
         if calibration is None:

@@ -44,9 +44,8 @@ from tableclean.cleaning_pipeline import (
     planner_checkpoint_help,
 )
 from tableclean.control.trajectory_tracker import (
-    CLOSED_LOOP_RETRIES,
+    CLOSED_LOOP_TRACKING,
     TrackedTrajectory,
-    TrackerConfig,
     TrajectoryTracker,
 )
 from tableclean.errors import CheckpointError, OutOfReachError, SceneError, TrajectoryInputError
@@ -245,7 +244,7 @@ class SweepPipeline:
         self.start = np.asarray(teacher.home, dtype=float)
         self.goal = np.array([goal_xy[0], goal_xy[1], teacher.goal[2]])
         self.duration = self.config.tau * teacher.tau
-        self.tracker = TrajectoryTracker(self.robot, config=TrackerConfig(retry_postures=CLOSED_LOOP_RETRIES))
+        self.tracker = TrajectoryTracker(self.robot, config=CLOSED_LOOP_TRACKING)
 
     def track(self, planned: FloatArray) -> tuple[TrackedTrajectory, FloatArray]:
         """Track a planned brush path over the sweep's duration, on the table.

@@ -1173,9 +1173,8 @@ class CleaningReplayer:
 
     def __init__(self, scene: TableScene) -> None:
         from tableclean.control.trajectory_tracker import (
-            CLOSED_LOOP_RETRIES,
+            CLOSED_LOOP_TRACKING,
             SpongeContact,
-            TrackerConfig,
             TrajectoryTracker,
         )
         from tableclean.sim.scene_rendering import SceneRenderer
@@ -1183,9 +1182,7 @@ class CleaningReplayer:
         self.scene = scene
         self.robot = ICubArmModel(scene.arm)
         self.contact = SpongeContact()
-        self.tracker = TrajectoryTracker(
-            self.robot, self.contact, TrackerConfig(retry_postures=CLOSED_LOOP_RETRIES)
-        )
+        self.tracker = TrajectoryTracker(self.robot, self.contact, CLOSED_LOOP_TRACKING)
         self.renderer = SceneRenderer(scene, model=self.robot)
         self.world = TableWorld.from_scene(scene)
         self.q_home = self.robot.neutral()
@@ -1311,7 +1308,7 @@ def sweep_step(outcome: SweepOutcome) -> ReplayStep:
     Raises:
         ViewerError: the replay does not reproduce the outcome.
     """
-    from tableclean.control.trajectory_tracker import CLOSED_LOOP_RETRIES, TrackerConfig, TrajectoryTracker
+    from tableclean.control.trajectory_tracker import CLOSED_LOOP_TRACKING, TrajectoryTracker
     from tableclean.robots.kuka_lwr import KukaLwrModel
     from tableclean.sim.sweep_teacher import SweepTeacherConfig
 
@@ -1320,7 +1317,7 @@ def sweep_step(outcome: SweepOutcome) -> ReplayStep:
     duration = outcome.tau * SweepTeacherConfig().tau  # as SweepPipeline times it
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
-        tracker = TrajectoryTracker(robot, config=TrackerConfig(retry_postures=CLOSED_LOOP_RETRIES))
+        tracker = TrajectoryTracker(robot, config=CLOSED_LOOP_TRACKING)
         tracked = tracker.track(outcome.planned, scene.table.height, dt=duration / (len(outcome.planned) - 1))
     wipe = tracked.q[tracked.wipe]
     tool = np.array([robot.tool_pose(q) for q in wipe])

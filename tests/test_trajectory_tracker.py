@@ -10,7 +10,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from tableclean.control import SpongeContact, TrackerConfig, TrajectoryTracker
-from tableclean.control.trajectory_tracker import CLOSED_LOOP_RETRIES
+from tableclean.control.trajectory_tracker import CLOSED_LOOP_TRACKING
 from tableclean.errors import OutOfReachError, TableCleanError, TrajectoryInputError
 from tableclean.robots import ICubArmModel, KukaLwrModel
 
@@ -72,9 +72,9 @@ def test_a_wipe_that_falls_behind_is_tracked_again_from_other_approach_postures(
     path = np.column_stack([-0.20 + 0.005 * np.cos(t), -0.05 + 0.005 * np.sin(t)])
     once = TRACKERS["left"].track(path, -0.15, duration=2.0)  # the default tracks once
     assert once.retries == 0 and once.position_errors[once.wipe].max() > 5e-3
-    retrying = TrajectoryTracker(robot, config=TrackerConfig(retry_postures=CLOSED_LOOP_RETRIES))
+    retrying = TrajectoryTracker(robot, config=CLOSED_LOOP_TRACKING)
     result = retrying.track(path, -0.15, duration=2.0)
-    assert 1 <= result.retries <= CLOSED_LOOP_RETRIES
+    assert 1 <= result.retries <= CLOSED_LOOP_TRACKING.retry_postures
     assert result.position_errors[result.wipe].max() < 1e-3
     # the same start, the same limits, and an approach that keeps the tool above the descent
     np.testing.assert_array_equal(result.q[0], robot.neutral())
