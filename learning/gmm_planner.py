@@ -22,6 +22,14 @@ Two architectures share the head:
   scaled to [-1, 1] (CoordConv, Liu et al. 2018): the first convolution can then weigh the
   dirt it sees by where it is, finer than the 8 x 10 grid the head reads. A plain
   convolution cannot, and its GMR path is pulled toward the middle of the training paths.
+- ``small-keypoints``: ``small`` with a keypoint branch beside the trunk (the spatial
+  soft-argmax of Levine et al. 2016, as paper 2's D-DMP reads the trash's position). The
+  first convolution's 30 x 40 map (a cell is 8 virtual px, 3.3 cm) goes through a 3 x 3
+  convolution (16 channels, ReLU) and a 1 x 1 convolution to 32 logit maps; the soft-argmax
+  of each is one keypoint (row, column) in [-1, 1), a mean over the map, finer than its
+  cells. The 64 coordinates join the trunk's 64 x 8 x 10 features before the 128 latent. The
+  trunk's last grid has cells of 12.5 cm, and the table (about 0.43 x 0.5 m) fills some 4 x 4
+  of them: where a small remnant lies within a cell is left to the activations' values.
 
 The output bias is set from an EM fit of the training trajectories' (t, x, y) points
 (:meth:`GmmNetwork.init_output_bias`), and the output weights start small, so the untrained
@@ -51,6 +59,7 @@ from numpy.typing import ArrayLike, NDArray
 from torch import nn
 
 from tableclean.errors import LearningInputError, NotFittedError
+from tableclean.learning.ddmp_planner import spatial_soft_argmax
 from tableclean.learning.gaussian_mixture import GaussianMixture
 from tableclean.learning.gmm_parameterisation import GmmParameterisation
 from tableclean.learning.gmr import GmrResult, gaussian_mixture_regression
@@ -65,8 +74,10 @@ GMM_TRAJECTORY_POINTS = 200
 #: Share of the training images in which a pixel must be seen (not black) to be in the input support.
 SUPPORT_MIN_FRACTION = 0.5
 #: Architectures of :class:`GmmNetwork`.
-GmmArch = Literal["small", "small-coords", "alexnet"]
-GMM_ARCHS: tuple[str, ...] = ("small", "small-coords", "alexnet")
+GmmArch = Literal["small", "small-coords", "small-keypoints", "alexnet"]
+GMM_ARCHS: tuple[str, ...] = ("small", "small-coords", "small-keypoints", "alexnet")
+#: Keypoints of ``small-keypoints``: soft-argmax maps, each giving one (row, column).
+GMM_KEYPOINTS = 32
 
 
 @dataclass(frozen=True)
@@ -74,8 +85,8 @@ class GmmPlannerConfig:
     """Architecture of the GMM planner.
 
     Attributes:
-        arch: ``"small"`` (default), ``"small-coords"`` (with coordinate channels) or
-            ``"alexnet"`` (paper 1).
+        arch: ``"small"`` (default), ``"small-coords"`` (with coordinate channels),
+            ``"small-keypoints"`` (with a soft-argmax keypoint branch) or ``"alexnet"`` (paper 1).
         n_components: K, mixture components (5 in paper 1).
         n_points: trajectory samples N (200 in paper 1).
         dropout: dropout probability on the inputs of the fully connected layers; None gives
@@ -113,6 +124,11 @@ class GmmPlannerConfig:
     def coordinate_channels(self) -> bool:
         """Whether the network sees each pixel's row and column beside its colour."""
         return self.arch == "small-coords"
+
+    @property
+    def keypoints(self) -> bool:
+        """Whether the network has the soft-argmax keypoint branch."""
+        return self.arch == "small-keypoints"
 
     def to_json(self) -> str:
         """Canonical JSON (sorted keys)."""
@@ -171,6 +187,15 @@ class GmmNetwork(nn.Module):
         self.parameterisation = GmmParameterisation(n_components=config.n_components, n_dims=3)
         self.features: nn.Sequential
         self.features, flat = _features(config.arch)
+        #: The keypoint branch of ``small-keypoints`` on the first convolution's map, else None.
+        self.keypoint_maps: nn.Sequential | None = None
+        if config.keypoints:
+            self.keypoint_maps = nn.Sequential(
+                nn.Conv2d(16, 16, 3, padding=1),  # 30 x 40
+                nn.ReLU(inplace=True),
+                nn.Conv2d(16, GMM_KEYPOINTS, 1),
+            )
+            flat += 2 * GMM_KEYPOINTS
         latent = 4096 if config.arch == "alexnet" else 128
         self.head = nn.Sequential(
             nn.Flatten(),
@@ -205,10 +230,10 @@ class GmmNetwork(nn.Module):
     def prepare(self, images: torch.Tensor) -> torch.Tensor:
         """Virtual images (B, 3, 240, 320) float RGB in [0, 1] -> network input in [-1, 1].
 
-        ``small`` and ``small-coords`` average 2 x 2 pixel blocks (to 120 x 160). Training
-        prepares every image once, when it is loaded, rather than in each step: at batch 200
-        this resize and rescale cost more than the network's forward and backward passes
-        together.
+        ``small``, ``small-coords`` and ``small-keypoints`` average 2 x 2 pixel blocks (to
+        120 x 160). Training prepares every image once, when it is loaded, rather than in
+        each step: at batch 200 this resize and rescale cost more than the network's forward
+        and backward passes together.
         """
         if self.config.arch != "alexnet":
             images = nn.functional.avg_pool2d(images, 2)
@@ -223,7 +248,31 @@ class GmmNetwork(nn.Module):
         if self.config.coordinate_channels:
             grid = self.coordinates.to(prepared.dtype).expand(prepared.shape[0], -1, -1, -1)
             prepared = torch.cat([prepared, grid], dim=1)
-        return self.head(self.features(prepared)).float()
+        if self.keypoint_maps is None:
+            return self.head(self.features(prepared)).float()
+        first = self.features[:2](prepared)  # the first convolution and its ReLU: (B, 16, 30, 40)
+        points = self._keypoints(first).flatten(1).to(first.dtype)
+        return self.head(torch.cat([self.features[2:](first).flatten(1), points], dim=1)).float()
+
+    def keypoints(self, prepared: torch.Tensor) -> torch.Tensor:
+        """``small-keypoints``: prepared inputs (B, 3, 120, 160) -> (B, 32, 2) keypoints (row, column).
+
+        Each keypoint is the soft-argmax of one logit map, in [-1, 1) as
+        :func:`~tableclean.learning.ddmp_planner.spatial_soft_argmax` gives it.
+
+        Raises:
+            LearningInputError: an architecture without the keypoint branch.
+        """
+        if self.keypoint_maps is None:
+            raise LearningInputError(f"the {self.config.arch} network has no keypoints; use small-keypoints.")
+        return self._keypoints(self.features[:2](prepared))
+
+    def _keypoints(self, first: torch.Tensor) -> torch.Tensor:
+        if self.keypoint_maps is None:
+            raise LearningInputError("no keypoint branch")
+        logits = self.keypoint_maps(first)
+        batch, maps, rows, cols = logits.shape
+        return spatial_soft_argmax(logits.reshape(batch * maps, rows, cols)).reshape(batch, maps, 2)
 
     def regress(self, outputs: torch.Tensor) -> GmrResult[torch.Tensor]:
         """GMR of the outputs at t = n / (N - 1): means (B, N, 2) [m], covariances (B, N, 2, 2) [m^2]."""

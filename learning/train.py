@@ -178,7 +178,7 @@ class TrainConfig:
 
     Attributes:
         planner: ``"gmm"`` (paper 1) or ``"ddmp"`` (paper 2).
-        arch: GMM architecture, ``"small"``, ``"small-coords"`` or ``"alexnet"``
+        arch: GMM architecture, ``"small"``, ``"small-coords"``, ``"small-keypoints"`` or ``"alexnet"``
             (:data:`~tableclean.learning.gmm_planner.GMM_ARCHS`).
         epochs: GMM epochs; for the D-DMP the epochs of each stage unless ``stage_epochs``.
         stage_epochs: D-DMP epochs of the three stages, or None.

@@ -32,7 +32,12 @@ def paths(count: int, seed: int = 0) -> np.ndarray:
 
 @pytest.mark.parametrize(
     ("arch", "count"),
-    [("small", 685_213), ("small-coords", 685_213 + 2 * 16 * 4 * 4), ("alexnet", 59_281_261)],
+    [
+        ("small", 685_213),
+        ("small-coords", 685_213 + 2 * 16 * 4 * 4),
+        ("small-keypoints", 685_213 + (16 * 16 * 9 + 16) + (16 * 32 + 32) + 64 * 128),
+        ("alexnet", 59_281_261),
+    ],
 )
 def test_both_archs_map_images_to_45_outputs_with_a_finite_loss(arch: str, count: int) -> None:
     torch.manual_seed(0)
@@ -143,6 +148,51 @@ def test_small_coords_sees_each_pixels_row_and_column_beside_its_colour() -> Non
         assert (network(prepared) - plain(prepared)).abs().max() > 1e-3  # it sees where it is
         first.weight[:, 3:] = 0.0
         torch.testing.assert_close(network(prepared), plain(prepared))
+
+
+def test_small_keypoints_follow_a_bright_patch_finer_than_the_trunks_grid() -> None:
+    torch.manual_seed(0)
+    network = GmmNetwork(GmmPlannerConfig(arch="small-keypoints", output_weight_std=0.5))
+    branch = network.keypoint_maps
+    first = network.features[0]
+    assert branch is not None and isinstance(first, torch.nn.Conv2d)
+    spread, pick = branch[0], branch[2]
+    assert isinstance(spread, torch.nn.Conv2d) and isinstance(pick, torch.nn.Conv2d)
+    assert first.bias is not None and spread.bias is not None and pick.bias is not None
+    with torch.no_grad():  # every map: 40 x the brightness of the 4 x 4 patch under its cell
+        first.weight.fill_(1.0 / 48.0)
+        first.bias.fill_(1.0)  # black (-1) -> 0, white (+1) -> 2
+        spread.weight.zero_()
+        spread.bias.zero_()
+        for c in range(16):
+            spread.weight[c, c, 1, 1] = 1.0
+        pick.weight.fill_(40.0 / 16.0)
+        pick.bias.zero_()
+
+    def patch_at(row: int, col: int) -> torch.Tensor:
+        prepared = -torch.ones(1, 3, 120, 160)
+        prepared[:, :, row : row + 4, col : col + 4] = 1.0  # one cell of the 30 x 40 map
+        return prepared
+
+    near, far = network.keypoints(patch_at(40, 60)), network.keypoints(patch_at(48, 72))
+    assert near.shape == (1, 32, 2)
+    # the patch moved 2 cells down and 3 right: (2 / 15, 3 / 20) in the soft-argmax's units
+    torch.testing.assert_close(far - near, torch.tensor([2 / 15, 3 / 20]).expand(1, 32, 2), atol=1e-3, rtol=0)
+    torch.testing.assert_close(near[0, 0], torch.tensor([(10 - 15) / 15, (15 - 20) / 20]), atol=1e-3, rtol=0)
+    # with the keypoints' weights at zero it is the plain network with the same trunk
+    plain = GmmNetwork(GmmPlannerConfig(arch="small", output_weight_std=0.5))
+    state = {k: v for k, v in network.state_dict().items() if not k.startswith("keypoint_maps")}
+    state["head.2.weight"] = state["head.2.weight"][:, : 64 * 8 * 10]
+    plain.load_state_dict(state)
+    prepared = torch.rand(2, 3, 120, 160) * 2.0 - 1.0
+    linear = network.head[2]
+    assert isinstance(linear, torch.nn.Linear)
+    with torch.no_grad():
+        assert (network(prepared) - plain(prepared)).abs().max() > 1e-3  # it reads the keypoints
+        linear.weight[:, 64 * 8 * 10 :] = 0.0
+        torch.testing.assert_close(network(prepared), plain(prepared))
+    with pytest.raises(LearningInputError, match="no keypoints"):
+        plain.keypoints(prepared)
 
 
 def test_input_support_holds_the_pixels_seen_in_at_least_the_share_of_images() -> None:
