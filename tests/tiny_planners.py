@@ -1,9 +1,11 @@
 """Tiny seeded planners for the pipeline tests, trained once per test process.
 
-No trained model ships with the repository, so the tests of ``tableclean clean`` and
-``tableclean sweep`` train their own: a GMM planner on 40 iCub marker wipes (paper 1) and a
-Deep-DMP planner on 20 KUKA sweeps (paper 2), a few seconds each on one CPU thread. Both
-are seeded, so every run trains the same weights. The checkpoints live in a temporary
+Most tests of ``tableclean clean`` and ``tableclean sweep`` check the pipelines, not the
+shipped models (``models/``, tested in ``test_shipped_models.py`` and the end-to-end tests),
+so they train their own: a GMM planner on 40 iCub marker wipes (paper 1) and a Deep-DMP
+planner on 20 KUKA sweeps (paper 2), a few seconds each on one CPU thread. A change to the
+shipped models then leaves these tests as they were. Both are seeded, so every run trains
+the same weights. The checkpoints live in a temporary
 folder removed when the process exits.
 """
 
