@@ -62,13 +62,23 @@ SPONGE_THICKNESS = 0.03
 #: Default posture of the joints the control model locks [rad]: the head looks
 #: down at the table (neck pitch -35 deg, eyes tilted -25 deg); anything not
 #: named here is set to 0, clipped into its limits. The other arm is locked at
-#: its own neutral posture.
+#: :data:`IDLE_ARM`.
 DEFAULT_HEAD_POSTURE = {"neck_pitch": -35 * _DEG, "eyes_tilt": -25 * _DEG}
 
 #: Neutral arm posture [rad], inside the limits and the shoulder cable
 #: constraints, with the hand above the table: shoulder pitch -40 deg, roll
 #: 30 deg, yaw 0, elbow 60 deg, wrist 0. The torso is upright.
 NEUTRAL_ARM = np.array([-40.0, 30.0, 0.0, 60.0, 0.0, 0.0, 0.0]) * _DEG
+
+#: Posture the control model locks the idle arm at [rad]: :data:`NEUTRAL_ARM` with the
+#: shoulder rolled out to 70 deg, the upper arm raised to the side. The torso bends and turns
+#: to bring the other hand to the lower tables (up to about 55 deg of one torso joint), and
+#: the idle arm rides along: at the neutral posture its hand dipped up to 12 cm below the
+#: table top at the table's side edge, through the table. Raised, the idle arm's elbow,
+#: forearm, wrist and hand frames stayed at least 15 cm above the table wherever they came
+#: within 6 cm of it, over 32 scripted left-arm wipes at the four table heights, and 12 cm
+#: or more over the wipes of both arms that ``tests/test_trajectory_tracker.py`` tracks.
+IDLE_ARM = np.array([-40.0, 70.0, 0.0, 60.0, 0.0, 0.0, 0.0]) * _DEG
 
 #: The paper's table (50 x 50 cm) in front of the robot; the right arm reaches
 #: x in [-0.45, -0.20], y in [0, 0.25] (the left arm: y mirrored). The table's
@@ -179,8 +189,8 @@ class ICubArmModel(RobotModel):
     Args:
         arm: ``right`` or ``left``.
         locked: joint name -> value [rad] for any locked joint; the neck and eye
-            joints default to :data:`DEFAULT_HEAD_POSTURE`, the other arm to its
-            neutral posture, everything else to 0 clipped into the limits.
+            joints default to :data:`DEFAULT_HEAD_POSTURE`, the other arm to
+            :data:`IDLE_ARM`, everything else to 0 clipped into the limits.
 
     Attributes:
         arm: the arm.
@@ -281,4 +291,6 @@ def default_locked_posture(arm: str) -> dict[str, float]:
     full = icub_full_model()
     free = set(arm_joint_names(arm))
     neutral = dict(zip(full.joint_names, full.neutral(), strict=True))
+    other = next(a for a in ARMS if a != arm)
+    neutral.update(zip(arm_joint_names(other)[3:], map(float, IDLE_ARM), strict=True))
     return {name: value for name, value in neutral.items() if name not in free}

@@ -9,10 +9,13 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from tableclean.cleaning_pipeline import random_table_scene
 from tableclean.control import SpongeContact, TrackerConfig, TrajectoryTracker
 from tableclean.control.trajectory_tracker import CLOSED_LOOP_TRACKING
 from tableclean.errors import OutOfReachError, TableCleanError, TrajectoryInputError
 from tableclean.robots import ICubArmModel, KukaLwrModel
+from tableclean.robots.icub import ICUB_TABLE_X, ICUB_TABLE_Y, NEUTRAL_ARM, arm_joint_names
+from tableclean.sim.wipe_teacher import TeacherConfig, lentil_drag, marker_wipe
 
 from wipe_paths import circle, zigzag
 
@@ -89,6 +92,40 @@ def test_a_wipe_that_falls_behind_is_tracked_again_from_other_approach_postures(
     alone = TRACKERS["left"].track(middle, -0.15, duration=10.0)
     assert plain.retries == 0
     np.testing.assert_array_equal(plain.q, alone.q)
+
+
+def _idle_arm_clearance(robot: ICubArmModel, qs: np.ndarray, height: float) -> float:
+    """Lowest height [m] above the table of the idle arm's elbow, forearm, wrist and hand frames
+    where they come within 6 cm of the table's footprint (inf if they never do)."""
+    other = "r" if robot.arm == "left" else "l"
+    frames = [f"{other}_{n}" for n in ("elbow", "forearm", "wrist_pitch", "hand", "hand_dh_frame", "sponge")]
+    (x0, x1), (y0, y1) = ICUB_TABLE_X, ICUB_TABLE_Y
+    lowest = np.inf
+    for q in qs:
+        for frame in frames:
+            x, y, z = robot.frame_pose(q, frame)[:3, 3]
+            if x0 - 0.06 <= x <= x1 + 0.06 and y0 - 0.06 <= y <= y1 + 0.06:
+                lowest = min(lowest, z - height)
+    return lowest
+
+
+@pytest.mark.parametrize("arm", ["left", "right"])
+def test_the_idle_arm_stays_clear_of_the_table_while_the_other_one_wipes(arm: str) -> None:
+    """The torso bends and turns the idle arm along: raised (IDLE_ARM), it keeps above the table."""
+    robot = ICubArmModel(arm)
+    idle_arm = "right" if arm == "left" else "left"
+    neutral = dict(zip(arm_joint_names(idle_arm)[3:], map(float, NEUTRAL_ARM), strict=True))
+    hanging = ICubArmModel(arm, locked=neutral)
+    lowest, lowest_hanging = np.inf, np.inf
+    for k, height in enumerate((-0.01, -0.05, -0.10, -0.15)):
+        scene = random_table_scene(7000 + k, "lentils" if k % 2 else "marker", arm, height)
+        teacher = marker_wipe if scene.strokes else lentil_drag
+        demo = teacher(scene, np.random.default_rng(k), TeacherConfig(variability=0.0))
+        tracked = TRACKERS[arm].track(demo.points, height, duration=demo.duration)
+        lowest = min(lowest, _idle_arm_clearance(robot, tracked.q[::4], height))
+        lowest_hanging = min(lowest_hanging, _idle_arm_clearance(hanging, tracked.q[::4], height))
+    assert lowest > 0.10
+    assert lowest_hanging < 0.0  # the neutral arm, hanging, went through the table
 
 
 def test_first_sample_is_the_current_configuration_and_motion_starts_at_rest() -> None:
