@@ -174,6 +174,27 @@ def path_spread(paths: ArrayLike) -> FloatArray:
     return np.asarray(np.sqrt(((a - a.mean(axis=1, keepdims=True)) ** 2).sum(axis=-1).mean(axis=1)))
 
 
+def path_length(paths: ArrayLike) -> FloatArray:
+    """Per-trajectory length: the sum of its segments' lengths.
+
+    The spread (:func:`path_spread`) misses a planner that keeps a wipe's extent but draws
+    fewer strokes: a wipe of three or four strokes over a stain, averaged with like wipes whose
+    turns fall at other times, comes out as one or two strokes of the stain's length, with
+    nearly the same spread and half the length.
+
+    Args:
+        paths: (M, N, 2) trajectories [m].
+
+    Returns:
+        (M,) length [m].
+
+    Raises:
+        LearningInputError: not (M, N, 2) or values not finite.
+    """
+    a = _array("paths", paths, (None, None, 2))
+    return np.asarray(np.linalg.norm(np.diff(a, axis=1), axis=-1).sum(axis=1))
+
+
 def _batches(count: int, size: int) -> list[slice]:
     return [slice(start, min(start + size, count)) for start in range(0, count, size)]
 

@@ -479,6 +479,7 @@ def _evaluate_gmm(
     from tableclean.learning.planner_evaluation import (
         gmm_split_metrics,
         load_split,
+        path_length,
         path_spread,
         plot_gmm_examples,
     )
@@ -494,10 +495,10 @@ def _evaluate_gmm(
     paths = {s: load_split(dataset, s, ("trajectory",))["trajectory"] for s in ("train", "test")}
     tasks = np.array(dataset.tasks())[dataset.split("test")]
     for task in sorted(set(tasks.tolist())):
-        ratio = (
-            path_spread(plans["test"][tasks == task]).sum() / path_spread(paths["test"][tasks == task]).sum()
-        )
-        report[f"test_{task}_spread_ratio"] = round(float(ratio), 3)
+        planned, shown = plans["test"][tasks == task], paths["test"][tasks == task]
+        for name, measure in (("spread", path_spread), ("length", path_length)):
+            ratio = measure(planned).sum() / measure(shown).sum()
+            report[f"test_{task}_{name}_ratio"] = round(float(ratio), 3)
     mean_path = np.abs(paths["test"] - paths["train"].mean(axis=0))
     report["mean_path_mae_cm"] = round(100 * float(mean_path.mean()), 3)
     report["mean_path_distance_cm"] = round(100 * float(np.linalg.norm(mean_path, axis=-1).mean()), 3)
@@ -594,6 +595,9 @@ def _evaluate_planner(args: argparse.Namespace) -> int:
         ratios = [(k.split("_")[1], v) for k, v in report.items() if k.endswith("_spread_ratio")]
         shown = ", ".join(f"{task} {ratio:.2f}" for task, ratio in ratios)
         print(f"path spread about its centre, planned / demonstrated (test): {shown}")
+        lengths = [(k.split("_")[1], v) for k, v in report.items() if k.endswith("_length_ratio")]
+        shown = ", ".join(f"{task} {ratio:.2f}" for task, ratio in lengths)
+        print(f"path length, planned / demonstrated (test): {shown}")
     else:
         print("soft-argmax position errors (px) and accuracies (%, paper 2 eq. 5), as paper 2 Table I:")
         print(report["table_i"])

@@ -12,7 +12,7 @@ from tableclean.cli import main
 from tableclean.learning.demo_dataset import DemoDataset, SweepDemo, WipeDemo
 from tableclean.learning.gmm_planner import GmmPlanner
 from tableclean.learning.planner import load
-from tableclean.learning.planner_evaluation import path_spread, summary_metrics
+from tableclean.learning.planner_evaluation import path_length, path_spread, summary_metrics
 
 MODELS = Path(__file__).parents[1] / "models"
 
@@ -55,7 +55,10 @@ def test_gmm_evaluation_prints_paper1_mae_beside_the_baselines(
     for task in set(tasks.tolist()):
         ratio = path_spread(planned[tasks == task]).sum() / path_spread(demos[tasks == task]).sum()
         assert report[f"test_{task}_spread_ratio"] == pytest.approx(ratio, abs=2e-3)
+        ratio = path_length(planned[tasks == task]).sum() / path_length(demos[tasks == task]).sum()
+        assert report[f"test_{task}_length_ratio"] == pytest.approx(ratio, abs=2e-3)
     assert "path spread about its centre, planned / demonstrated (test): " in text
+    assert "path length, planned / demonstrated (test): " in text
 
 
 def test_teacher_spread_is_a_few_centimetres(

@@ -18,6 +18,7 @@ from tableclean.learning.planner_evaluation import (
     forcing_nrms,
     format_table_i,
     mean_point_distance,
+    path_length,
     path_spread,
     plot_forcing_terms,
     plot_gmm_examples,
@@ -54,6 +55,25 @@ def test_path_spread_is_the_rms_distance_from_the_paths_centroid() -> None:
     np.testing.assert_allclose(path_spread(huddled), 0.2 * path_spread(demos), atol=1e-12)
     with pytest.raises(LearningInputError, match="shape"):
         path_spread(demos[0])
+
+
+def test_path_length_sums_the_segments_and_sees_the_strokes_the_spread_misses() -> None:
+    t = np.linspace(-0.5, 0.5, 2001)
+    line = np.stack([0.2 * t, np.zeros_like(t)], axis=1)
+    circle = np.stack([0.03 * np.cos(2 * np.pi * t), 0.03 * np.sin(2 * np.pi * t)], axis=1)
+    length = path_length(np.stack([line, circle, np.full_like(line, 0.4)]) + np.array([-0.3, 0.1]))
+    np.testing.assert_allclose(length, [0.2, 2 * np.pi * 0.03, 0.0], rtol=1e-5, atol=1e-12)
+    # three strokes across a 4 cm wide, 20 cm long stain, and one stroke along its middle
+    s = np.linspace(0.0, 1.0, 600)
+    leg = np.minimum((s * 3).astype(int), 2)
+    along = np.where(leg % 2 == 0, 3 * s - leg, 1 - (3 * s - leg))
+    strokes = np.stack([0.2 * along - 0.1, 0.04 * leg / 2 - 0.02], axis=1)
+    one = np.stack([0.2 * s - 0.1, np.zeros_like(s)], axis=1)
+    spread, length = path_spread(np.stack([one, strokes])), path_length(np.stack([one, strokes]))
+    assert spread[0] / spread[1] > 0.9  # nearly the same spread
+    assert length[0] / length[1] < 0.4  # a third of the length, less the two steps across
+    with pytest.raises(LearningInputError, match="shape"):
+        path_length(line)
 
 
 def test_trajectory_measures_refuse_mismatched_or_nan_inputs() -> None:
