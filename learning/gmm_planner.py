@@ -9,7 +9,7 @@ A CNN maps the (240, 320, 3) virtual image to the 45 outputs of
 Time is normalised inside the model: sample n of N = 200 has t = n / (N - 1) in [0, 1], so
 the time and space spreads have comparable sizes for EM and for the saturated exp.
 
-Two architectures share the head:
+The architectures share the head:
 
 - ``alexnet`` (paper 1, II-B): the 320 x 240 image through AlexNet's 5 convolutions
   (11x11/4, 5x5, 3x3 x 3, ReLU, 3 max-pools), flattened, fully connected to a 4096 latent, then

@@ -177,10 +177,9 @@ def path_spread(paths: ArrayLike) -> FloatArray:
 def path_length(paths: ArrayLike) -> FloatArray:
     """Per-trajectory length: the sum of its segments' lengths.
 
-    The spread (:func:`path_spread`) misses a planner that keeps a wipe's extent but draws
-    fewer strokes: a wipe of three or four strokes over a stain, averaged with like wipes whose
-    turns fall at other times, comes out as one or two strokes of the stain's length, with
-    nearly the same spread and half the length.
+    The spread (:func:`path_spread`) can miss a planner that keeps a wipe's extent but draws
+    fewer strokes: one stroke along the middle of a stain has nearly the spread of three
+    strokes that cover it, and a third of their length.
 
     Args:
         paths: (M, N, 2) trajectories [m].

@@ -71,7 +71,7 @@ def test_path_length_sums_the_segments_and_sees_the_strokes_the_spread_misses() 
     one = np.stack([0.2 * s - 0.1, np.zeros_like(s)], axis=1)
     spread, length = path_spread(np.stack([one, strokes])), path_length(np.stack([one, strokes]))
     assert spread[0] / spread[1] > 0.9  # nearly the same spread
-    assert length[0] / length[1] < 0.4  # a third of the length, less the two steps across
+    assert length[0] / length[1] < 0.4  # 0.2 m against 3 x 0.2 m and the two steps across
     with pytest.raises(LearningInputError, match="shape"):
         path_length(line)
 
