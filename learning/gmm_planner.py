@@ -30,6 +30,13 @@ The architectures share the head:
   cells. The 64 coordinates join the trunk's 64 x 8 x 10 features before the 128 latent. The
   trunk's last grid has cells of 12.5 cm, and the table (about 0.43 x 0.5 m) fills some 4 x 4
   of them: where a small remnant lies within a cell is left to the activations' values.
+- ``small-anchored``: ``small`` whose component means are offsets from an anchor. A 3 x 3
+  convolution (16 channels, ReLU) and a 1 x 1 convolution turn the first convolution's
+  30 x 40 map into one logit map; its spatial soft-argmax, turned into (x, y) in frame O by
+  paper 1 eq. 3, is added to every mean's (x, y) (:meth:`GmmNetwork.anchor`). Moving the
+  dirt then moves the whole GMM with it, without the head having to learn where on the
+  trunk's coarse grid it lies. The anchor map starts at zero, so the untrained anchor is the
+  image's middle (:data:`UNTRAINED_ANCHOR_M`) and the EM bias is made relative to it.
 
 The output bias is set from an EM fit of the training trajectories' (t, x, y) points
 (:meth:`GmmNetwork.init_output_bias`), and the output weights start small, so the untrained
@@ -74,10 +81,18 @@ GMM_TRAJECTORY_POINTS = 200
 #: Share of the training images in which a pixel must be seen (not black) to be in the input support.
 SUPPORT_MIN_FRACTION = 0.5
 #: Architectures of :class:`GmmNetwork`.
-GmmArch = Literal["small", "small-coords", "small-keypoints", "alexnet"]
-GMM_ARCHS: tuple[str, ...] = ("small", "small-coords", "small-keypoints", "alexnet")
+GmmArch = Literal["small", "small-coords", "small-keypoints", "small-anchored", "alexnet"]
+GMM_ARCHS: tuple[str, ...] = ("small", "small-coords", "small-keypoints", "small-anchored", "alexnet")
 #: Keypoints of ``small-keypoints``: soft-argmax maps, each giving one (row, column).
 GMM_KEYPOINTS = 32
+#: Virtual image resolution [px/m] and the offsets of paper 1 eq. 3 [m]: row = (x + 1) h,
+#: column = (y + 2/3) h. ``small-anchored`` turns its soft-argmax into (x, y) with them.
+_PX_PER_M, _ROW_OFFSET_M, _COLUMN_OFFSET_M = 240.0, 1.0, 2.0 / 3.0
+#: Virtual pixels per cell of the first convolution's 30 x 40 map (2 x 2 averaging, stride 4).
+_FIRST_MAP_CELL_PX = 8
+#: Where the anchor of an untrained ``small-anchored`` network lies: the virtual image's
+#: middle (row 120, column 160) in frame O [m].
+UNTRAINED_ANCHOR_M = (120.0 / _PX_PER_M - _ROW_OFFSET_M, 160.0 / _PX_PER_M - _COLUMN_OFFSET_M)
 
 
 @dataclass(frozen=True)
@@ -86,7 +101,8 @@ class GmmPlannerConfig:
 
     Attributes:
         arch: ``"small"`` (default), ``"small-coords"`` (with coordinate channels),
-            ``"small-keypoints"`` (with a soft-argmax keypoint branch) or ``"alexnet"`` (paper 1).
+            ``"small-keypoints"`` (with a soft-argmax keypoint branch), ``"small-anchored"``
+            (means relative to a soft-argmax anchor) or ``"alexnet"`` (paper 1).
         n_components: K, mixture components (5 in paper 1).
         n_points: trajectory samples N (200 in paper 1).
         dropout: dropout probability on the inputs of the fully connected layers; None gives
@@ -129,6 +145,11 @@ class GmmPlannerConfig:
     def keypoints(self) -> bool:
         """Whether the network has the soft-argmax keypoint branch."""
         return self.arch == "small-keypoints"
+
+    @property
+    def anchored(self) -> bool:
+        """Whether the component means are offsets from the soft-argmax anchor."""
+        return self.arch == "small-anchored"
 
     def to_json(self) -> str:
         """Canonical JSON (sorted keys)."""
@@ -196,6 +217,19 @@ class GmmNetwork(nn.Module):
                 nn.Conv2d(16, GMM_KEYPOINTS, 1),
             )
             flat += 2 * GMM_KEYPOINTS
+        #: The anchor's logit map of ``small-anchored`` on the first convolution's map, else None.
+        self.anchor_map: nn.Sequential | None = None
+        if config.anchored:
+            self.anchor_map = nn.Sequential(
+                nn.Conv2d(16, 16, 3, padding=1),  # 30 x 40
+                nn.ReLU(inplace=True),
+                nn.Conv2d(16, 1, 1),
+            )
+            pick = self.anchor_map[-1]
+            if not isinstance(pick, nn.Conv2d) or pick.bias is None:
+                raise TypeError("the anchor map must end in a biased nn.Conv2d")
+            nn.init.zeros_(pick.weight)  # a uniform map: the anchor starts at the image's middle
+            nn.init.zeros_(pick.bias)
         latent = 4096 if config.arch == "alexnet" else 128
         self.head = nn.Sequential(
             nn.Flatten(),
@@ -248,11 +282,45 @@ class GmmNetwork(nn.Module):
         if self.config.coordinate_channels:
             grid = self.coordinates.to(prepared.dtype).expand(prepared.shape[0], -1, -1, -1)
             prepared = torch.cat([prepared, grid], dim=1)
-        if self.keypoint_maps is None:
+        if self.keypoint_maps is None and self.anchor_map is None:
             return self.head(self.features(prepared)).float()
         first = self.features[:2](prepared)  # the first convolution and its ReLU: (B, 16, 30, 40)
+        if self.anchor_map is not None:
+            outputs = self.head(self.features[2:](first)).float()
+            return outputs + self._mean_offsets(self._anchor(first))
         points = self._keypoints(first).flatten(1).to(first.dtype)
         return self.head(torch.cat([self.features[2:](first).flatten(1), points], dim=1)).float()
+
+    def anchor(self, prepared: torch.Tensor) -> torch.Tensor:
+        """``small-anchored``: prepared inputs (B, 3, 120, 160) -> (B, 2) anchors (x, y) in frame O [m].
+
+        The spatial soft-argmax of one logit map on the first convolution's 30 x 40 map,
+        turned into table coordinates by paper 1 eq. 3 (cell k's centre is virtual row
+        8 k + 4). Every component mean (x, y) is the head's output plus the anchor.
+
+        Raises:
+            LearningInputError: an architecture without the anchor.
+        """
+        if self.anchor_map is None:
+            raise LearningInputError(f"the {self.config.arch} network has no anchor; use small-anchored.")
+        return self._anchor(self.features[:2](prepared))
+
+    def _anchor(self, first: torch.Tensor) -> torch.Tensor:
+        if self.anchor_map is None:
+            raise LearningInputError("no anchor map")
+        logits = self.anchor_map(first).float()[:, 0]  # (B, 30, 40)
+        _, rows, cols = logits.shape
+        position = spatial_soft_argmax(logits)  # (index - size / 2) / (size / 2), (row, column)
+        index = position * torch.tensor([rows / 2, cols / 2]) + torch.tensor([rows / 2, cols / 2])
+        pixels = index * _FIRST_MAP_CELL_PX + _FIRST_MAP_CELL_PX / 2  # virtual (row, column) [px]
+        return pixels / _PX_PER_M - torch.tensor([_ROW_OFFSET_M, _COLUMN_OFFSET_M])
+
+    def _mean_offsets(self, anchor: torch.Tensor) -> torch.Tensor:
+        """(B, 2) anchors -> (B, 45) added to the outputs: (0, x, y) on each mean, 0 elsewhere."""
+        k = self.config.n_components
+        per_mean = torch.cat([torch.zeros_like(anchor[:, :1]), anchor], dim=1)  # (B, 3): t, x, y
+        rest = torch.zeros(anchor.shape[0], self.parameterisation.n_outputs - 3 * k, dtype=anchor.dtype)
+        return torch.cat([per_mean.repeat(1, k), rest], dim=1)
 
     def keypoints(self, prepared: torch.Tensor) -> torch.Tensor:
         """``small-keypoints``: prepared inputs (B, 3, 120, 160) -> (B, 32, 2) keypoints (row, column).
@@ -322,7 +390,10 @@ class GmmNetwork(nn.Module):
         if means is None or covariances is None:
             raise NotFittedError("EM returned no mixture")
         order = np.argsort(means[:, 0])
-        bias = self.parameterisation.to_outputs(means[order], covariances[order])
+        means = means[order]
+        if self.config.anchored:  # the untrained anchor is the middle of the image
+            means[:, 1:] -= UNTRAINED_ANCHOR_M
+        bias = self.parameterisation.to_outputs(means, covariances[order])
         self.output_layer.bias.copy_(torch.as_tensor(bias, dtype=torch.float32))
         return bias
 

@@ -178,8 +178,8 @@ class TrainConfig:
 
     Attributes:
         planner: ``"gmm"`` (paper 1) or ``"ddmp"`` (paper 2).
-        arch: GMM architecture, ``"small"``, ``"small-coords"``, ``"small-keypoints"`` or ``"alexnet"``
-            (:data:`~tableclean.learning.gmm_planner.GMM_ARCHS`).
+        arch: GMM architecture, ``"small"``, ``"small-coords"``, ``"small-keypoints"``,
+            ``"small-anchored"`` or ``"alexnet"`` (:data:`~tableclean.learning.gmm_planner.GMM_ARCHS`).
         epochs: GMM epochs; for the D-DMP the epochs of each stage unless ``stage_epochs``.
         stage_epochs: D-DMP epochs of the three stages, or None.
         batch_size: global batch; None gives 200 demonstrations (GMM, paper 1) or 100 data points

@@ -11,6 +11,7 @@ import torch
 from tableclean.errors import CheckpointError, LearningInputError
 from tableclean.learning.checkpoint import write_checkpoint
 from tableclean.learning.gmm_planner import (
+    UNTRAINED_ANCHOR_M,
     GmmNetwork,
     GmmPlanner,
     GmmPlannerConfig,
@@ -36,6 +37,7 @@ def paths(count: int, seed: int = 0) -> np.ndarray:
         ("small", 685_213),
         ("small-coords", 685_213 + 2 * 16 * 4 * 4),
         ("small-keypoints", 685_213 + (16 * 16 * 9 + 16) + (16 * 32 + 32) + 64 * 128),
+        ("small-anchored", 685_213 + (16 * 16 * 9 + 16) + (16 + 1)),
         ("alexnet", 59_281_261),
     ],
 )
@@ -193,6 +195,59 @@ def test_small_keypoints_follow_a_bright_patch_finer_than_the_trunks_grid() -> N
         torch.testing.assert_close(network(prepared), plain(prepared))
     with pytest.raises(LearningInputError, match="no keypoints"):
         plain.keypoints(prepared)
+
+
+def test_small_anchored_moves_every_mean_with_the_anchor_which_follows_a_bright_patch() -> None:
+    torch.manual_seed(0)
+    network = GmmNetwork(GmmPlannerConfig(arch="small-anchored", output_weight_std=0.5))
+    training = paths(30)
+    network.init_output_bias(training)
+    prepared = torch.rand(2, 3, 120, 160) * 2.0 - 1.0
+    # untrained: a uniform logit map, the anchor at the image's middle, and the EM bias
+    # (made relative to it) gives the mean motion as for the other architectures
+    torch.testing.assert_close(network.anchor(prepared), torch.tensor([UNTRAINED_ANCHOR_M] * 2))
+    quiet = GmmNetwork(GmmPlannerConfig(arch="small-anchored", output_weight_std=0.0))
+    quiet.init_output_bias(training)
+    mean_path = torch.as_tensor(training.mean(axis=0), dtype=torch.float32)
+    with torch.no_grad():
+        assert float((quiet.regress(quiet(prepared)).means - mean_path).abs().mean()) < 6e-3
+    branch, first = network.anchor_map, network.features[0]
+    assert branch is not None and isinstance(first, torch.nn.Conv2d)
+    spread, pick = branch[0], branch[2]
+    assert isinstance(spread, torch.nn.Conv2d) and isinstance(pick, torch.nn.Conv2d)
+    assert first.bias is not None and spread.bias is not None and pick.bias is not None
+    with torch.no_grad():  # the logit: 40 x the brightness of the 4 x 4 patch under a cell
+        first.weight.fill_(1.0 / 48.0)
+        first.bias.fill_(1.0)  # black (-1) -> 0, white (+1) -> 2
+        spread.weight.zero_()
+        spread.bias.zero_()
+        for c in range(16):
+            spread.weight[c, c, 1, 1] = 1.0
+        pick.weight.fill_(40.0 / 16.0)
+        pick.bias.zero_()
+
+    def patch_at(row: int, col: int) -> torch.Tensor:
+        image = -torch.ones(1, 3, 120, 160)
+        image[:, :, row : row + 4, col : col + 4] = 1.0  # one cell of the 30 x 40 map
+        return image
+
+    near, far = patch_at(40, 60), patch_at(48, 72)
+    # cell (10, 15) spans virtual rows 80-88 and columns 120-128: x = 84 / 240 - 1, y = 124 / 240 - 2 / 3
+    torch.testing.assert_close(
+        network.anchor(near), torch.tensor([[84 / 240 - 1.0, 124 / 240 - 2 / 3]]), atol=1e-4, rtol=0
+    )
+    # moved 8 prepared px down and 12 right: 16 and 24 virtual px, 6.7 and 10 cm; every mean follows
+    shift = torch.tensor([16 / 240, 24 / 240])
+    torch.testing.assert_close(network.anchor(far) - network.anchor(near), shift[None], atol=1e-4, rtol=0)
+    k = network.config.n_components
+    # the trunk sees the patch too, so compare the anchor's part: outputs less the head's
+    for image in (near, far):
+        head = network.head(network.features(image))
+        means = (network(image) - head)[0, : 3 * k].reshape(k, 3)
+        torch.testing.assert_close(means[:, 1:], network.anchor(image).expand(k, 2))
+        torch.testing.assert_close(means[:, 0], torch.zeros(k))  # time is not moved
+    with pytest.raises(LearningInputError, match="no anchor"):
+        GmmNetwork(GmmPlannerConfig()).anchor(prepared)
 
 
 def test_input_support_holds_the_pixels_seen_in_at_least_the_share_of_images() -> None:
