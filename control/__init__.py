@@ -1,6 +1,6 @@
 """Control: placo task-space IK at table height, force-bounded, with safety checks."""
 
-from tableclean.control.command_safety import SafetyReport, check_joint_trajectory
+from tableclean.control.command_safety import SafetyReport, check_joint_trajectory, check_table_clearance
 from tableclean.control.contact_simulation import (
     ClosedLoopReport,
     ContactSimulation,
@@ -60,6 +60,7 @@ __all__ = [
     "TrackerConfig",
     "TrajectoryTracker",
     "check_joint_trajectory",
+    "check_table_clearance",
     "circle_wipe",
     "place_tool",
     "resample_tool_path",

@@ -3,6 +3,11 @@
 A trajectory is refused whole (:class:`~tableclean.errors.UnsafeCommandError`),
 never cut or repaired here: the caller gets either a command that is safe at
 its rate or an error that says which sample and joint failed.
+
+:func:`check_joint_trajectory` checks the joints: limits, joint inequalities, velocity and
+acceleration. :func:`check_table_clearance` checks the body: the robot model's
+``clearance_frames`` (the iCub's idle arm, which the torso carries along) stay above the
+table wherever they pass over it.
 """
 
 from __future__ import annotations
@@ -21,6 +26,11 @@ FloatArray = NDArray[np.float64]
 RATE_TOLERANCE = 1e-6
 #: Slack on position limits and joint inequalities [rad]: only float round-off.
 POSITION_TOLERANCE = 1e-9
+#: Height above the table top the clearance frames must keep over it [m]: a hand's
+#: thickness. The raised idle iCub arm keeps 12 cm or more during wipes.
+TABLE_CLEARANCE = 0.05
+#: How far around the table's edges a clearance frame counts as over it [m].
+TABLE_FOOTPRINT_MARGIN = 0.06
 
 
 class SafetyReport(NamedTuple):
@@ -31,12 +41,15 @@ class SafetyReport(NamedTuple):
         peak_acceleration_ratio: max of |qdd| / a_max [-].
         min_limit_distance: smallest distance to a position limit [rad].
         max_inequality_value: largest A q - b (<= 0) of the joint inequalities [rad].
+        min_table_clearance: lowest height above the table of a clearance frame over it [m]
+            (:func:`check_table_clearance`); inf when not checked or none passed over it.
     """
 
     peak_velocity_ratio: float
     peak_acceleration_ratio: float
     min_limit_distance: float
     max_inequality_value: float
+    min_table_clearance: float = float("inf")
 
 
 def check_joint_trajectory(
@@ -114,3 +127,58 @@ def check_joint_trajectory(
         min_limit_distance=float(np.min(np.minimum(traj - lo, hi - traj))),
         max_inequality_value=max_inequality,
     )
+
+
+def check_table_clearance(
+    robot: RobotModel,
+    q: ArrayLike,
+    table_height: float,
+    *,
+    clearance: float = TABLE_CLEARANCE,
+    margin: float = TABLE_FOOTPRINT_MARGIN,
+) -> float:
+    """Refuse a joint trajectory that brings one of ``robot.clearance_frames`` down to the table.
+
+    A frame counts where it lies over the table's footprint (``robot.workspace`` table
+    x and y ranges, widened by ``margin``); there it must stay ``clearance`` or more above
+    the table top at ``table_height``.
+
+    Args:
+        robot: the robot model; without clearance frames nothing is checked.
+        q: (N, n) joint trajectory [rad].
+        table_height: the table top's height z in the robot's root frame [m].
+        clearance: the least height above the table [m].
+        margin: the widening of the table's footprint [m].
+
+    Returns:
+        the lowest height above the table of a clearance frame over the footprint [m];
+        inf if none passes over it (or the robot has none).
+
+    Raises:
+        UnsafeCommandError: a frame came lower, with the sample, the frame and its height.
+    """
+    traj = np.asarray(q, dtype=float)
+    if not robot.clearance_frames:
+        return float("inf")
+    if traj.ndim != 2 or traj.shape[1] != robot.nq:
+        raise UnsafeCommandError(f"a joint trajectory must have shape (N, {robot.nq}); got {traj.shape}")
+    if not (np.isfinite(table_height) and np.isfinite(clearance) and np.isfinite(margin)):
+        raise UnsafeCommandError(
+            f"table height, clearance and margin must be finite; got {table_height}, {clearance}, {margin}"
+        )
+    positions = robot.frame_positions(traj, robot.clearance_frames)  # (N, F, 3)
+    (x0, x1), (y0, y1) = robot.workspace.table_x, robot.workspace.table_y
+    x, y = positions[..., 0], positions[..., 1]
+    over = (x >= x0 - margin) & (x <= x1 + margin) & (y >= y0 - margin) & (y <= y1 + margin)
+    if not over.any():
+        return float("inf")
+    above = np.where(over, positions[..., 2] - table_height, np.inf)
+    k, j = np.unravel_index(int(np.argmin(above)), above.shape)
+    lowest = float(above[k, j])
+    if lowest < clearance:
+        raise UnsafeCommandError(
+            f"sample {k}: {robot.clearance_frames[j]} is {lowest * 100:.1f} cm above the table "
+            f"(over it), less than the {clearance * 100:.0f} cm it must keep; for the iCub, lock the idle "
+            "arm raised (robots.icub.IDLE_ARM)"
+        )
+    return lowest

@@ -25,7 +25,9 @@ from moving farther out, so the band is entered without an infeasible QP.
 The motion starts at the current configuration: a minimum-jerk joint motion to
 a point ``approach_height`` above the first sample, a straight descent, then the
 wipe. The result passes :func:`~tableclean.control.command_safety.check_joint_trajectory`
-before it is returned.
+and :func:`~tableclean.control.command_safety.check_table_clearance` (the robot's clearance
+frames, the iCub's idle arm, stay 5 cm or more above the table top wherever they pass over
+it) before it is returned.
 
 **Other approach postures.** The QP is local: from the posture its approach
 placement finds, a wipe can slide into one where several joints sit on their
@@ -51,7 +53,7 @@ import numpy as np
 import placo
 from numpy.typing import ArrayLike, NDArray
 
-from tableclean.control.command_safety import SafetyReport, check_joint_trajectory
+from tableclean.control.command_safety import SafetyReport, check_joint_trajectory, check_table_clearance
 from tableclean.control.placo_constraints import add_joint_inequalities, placo_joint_columns, to_placo_rows
 from tableclean.control.tool_placement import (
     TOOL_DOWN,
@@ -464,6 +466,7 @@ class TrajectoryTracker:
         q_all = np.vstack([approach, q_tracked])
         approach_targets = np.array([robot.tool_pose(q)[:3, 3] for q in approach])
         safety = check_joint_trajectory(robot, q_all, step, q0)
+        safety = safety._replace(min_table_clearance=check_table_clearance(robot, q_all, h))
         report = self._report(
             q_all, np.vstack([approach_targets, targets]), yaws, h, step, wipe_start, clip, safety
         )

@@ -80,6 +80,10 @@ NEUTRAL_ARM = np.array([-40.0, 30.0, 0.0, 60.0, 0.0, 0.0, 0.0]) * _DEG
 #: or more over the wipes of both arms that ``tests/test_trajectory_tracker.py`` tracks.
 IDLE_ARM = np.array([-40.0, 70.0, 0.0, 60.0, 0.0, 0.0, 0.0]) * _DEG
 
+#: Frames of the idle arm (after its ``r_`` or ``l_`` prefix) that an arm model asks the
+#: table clearance check to keep above the table (``RobotModel.clearance_frames``).
+IDLE_ARM_CLEARANCE_FRAMES = ("elbow", "forearm", "wrist_pitch", "hand", "hand_dh_frame", "sponge")
+
 #: The paper's table (50 x 50 cm) in front of the robot; the right arm reaches
 #: x in [-0.45, -0.20], y in [0, 0.25] (the left arm: y mirrored). The table's
 #: near edge is the band's near edge, so that corner o (the lentils' target, the
@@ -173,6 +177,11 @@ def icub_urdf() -> str:
     return urdf.to_string()
 
 
+def idle_arm_of(arm: str) -> str:
+    """The arm a control model of ``arm`` locks: the other one."""
+    return "left" if check_arm(arm) == "right" else "right"
+
+
 def arm_joint_names(arm: str) -> tuple[str, ...]:
     """The joints a control model of ``arm`` leaves free: torso, then the arm."""
     prefix = _PREFIX[check_arm(arm)]
@@ -235,6 +244,7 @@ class ICubArmModel(RobotModel):
             neutral=neutral,
             joint_inequalities=shoulder_cable_constraints(free, prefix),
             acceleration_limit=ACCELERATION_LIMIT,
+            clearance_frames=[f"{_PREFIX[idle_arm_of(arm)]}_{f}" for f in IDLE_ARM_CLEARANCE_FRAMES],
         )
         if self.joint_names != free:
             raise UnknownFrameError(f"expected free joints {free}, the model has {self.joint_names}")
@@ -291,6 +301,6 @@ def default_locked_posture(arm: str) -> dict[str, float]:
     full = icub_full_model()
     free = set(arm_joint_names(arm))
     neutral = dict(zip(full.joint_names, full.neutral(), strict=True))
-    other = next(a for a in ARMS if a != arm)
+    other = idle_arm_of(arm)
     neutral.update(zip(arm_joint_names(other)[3:], map(float, IDLE_ARM), strict=True))
     return {name: value for name, value in neutral.items() if name not in free}

@@ -72,6 +72,9 @@ class RobotModel:
         joint_inequalities: extra joint-space limits A q <= b (the iCub's shoulder
             cable constraints); none by default.
         acceleration_limit: [rad/s^2], one for all joints or (n,); URDF has none.
+        clearance_frames: frames that must keep clear of the table wherever they pass over
+            it (:func:`~tableclean.control.command_safety.check_table_clearance`): the iCub's
+            idle arm, which the torso carries along; none by default.
     """
 
     def __init__(
@@ -85,6 +88,7 @@ class RobotModel:
         neutral: Sequence[float] | FloatArray,
         joint_inequalities: LinearInequalities | None = None,
         acceleration_limit: float | Sequence[float] = 10.0,
+        clearance_frames: Sequence[str] = (),
     ) -> None:
         try:
             self.model: pin.Model = pin.buildModelFromXML(urdf)
@@ -119,6 +123,7 @@ class RobotModel:
                 f"{name}: joint inequalities need A of shape (m, {self.nq}); got {joint_inequalities.A.shape}"
             )
         self.joint_inequalities = joint_inequalities
+        self.clearance_frames: tuple[str, ...] = tuple(self._require_frame(f) for f in clearance_frames)
         self._neutral = self.check_q(neutral, name="neutral configuration")
 
     # --- joint values ------------------------------------------------------------
@@ -201,6 +206,26 @@ class RobotModel:
         frame_id = self.model.getFrameId(self._require_frame(frame))
         pin.forwardKinematics(self.model, self.data, arr)
         return np.array(pin.updateFramePlacement(self.model, self.data, frame_id).homogeneous)
+
+    def frame_positions(self, qs: ArrayLike, frames: Sequence[str]) -> FloatArray:
+        """Forward kinematics of many configurations: (N, n) joint values -> (N, F, 3) origins [m].
+
+        One kinematics pass per configuration serves all F frames.
+
+        Args:
+            qs: (N, n) joint values [rad]; they need not be inside the limits.
+            frames: names from :attr:`frame_names`.
+        """
+        arr = np.asarray(qs, dtype=float)
+        if arr.ndim != 2 or arr.shape[1] != self.nq:
+            raise RobotModelError(f"{self.name}: expected (N, {self.nq}) joint values, got shape {arr.shape}")
+        ids = [self.model.getFrameId(self._require_frame(f)) for f in frames]
+        out = np.empty((len(arr), len(ids), 3))
+        for k, q in enumerate(arr):
+            pin.forwardKinematics(self.model, self.data, q)
+            for j, frame_id in enumerate(ids):
+                out[k, j] = pin.updateFramePlacement(self.model, self.data, frame_id).translation
+        return out
 
     def tool_pose(self, q: ArrayLike) -> FloatArray:
         """T_root_tool(q), shape (4, 4): the sponge or brush frame."""

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from tableclean.control import check_joint_trajectory
+from tableclean.control import check_joint_trajectory, check_table_clearance
 from tableclean.errors import UnsafeCommandError
-from tableclean.robots import ICubArmModel
+from tableclean.robots import ICubArmModel, KukaLwrModel
 
 ROBOT = ICubArmModel("right")
 DT = 0.01
@@ -75,3 +75,30 @@ def test_wrong_shapes_and_periods_are_refused(shape: tuple[int, ...]) -> None:
         check_joint_trajectory(ROBOT, np.zeros(shape), DT, ROBOT.neutral())
     with pytest.raises(UnsafeCommandError, match="sample period"):
         check_joint_trajectory(ROBOT, _slow_motion(), 0.0, ROBOT.neutral())
+
+
+def test_table_clearance_is_measured_over_the_table_only_and_refused_below_the_bound() -> None:
+    """The right-arm model's clearance frames are the idle left arm's: its lowest one over the
+    table's footprint, from an independent forward kinematics per frame, is the margin."""
+    assert ROBOT.clearance_frames[0] == "l_elbow" and len(ROBOT.clearance_frames) == 6
+    q = _slow_motion()[::20]
+    (x0, x1), (y0, y1) = ROBOT.workspace.table_x, ROBOT.workspace.table_y
+    margin = 1.0  # count the frames wherever they are, so that the neutral posture has some
+    heights = [
+        ROBOT.frame_pose(qk, frame)[2, 3]
+        for qk in q
+        for frame in ROBOT.clearance_frames
+        if x0 - margin <= ROBOT.frame_pose(qk, frame)[0, 3] <= x1 + margin
+        and y0 - margin <= ROBOT.frame_pose(qk, frame)[1, 3] <= y1 + margin
+    ]
+    table = min(heights) - 0.20
+    assert check_table_clearance(ROBOT, q, table, margin=margin) == pytest.approx(0.20, abs=1e-12)
+    with pytest.raises(UnsafeCommandError, match=r"l_\w+ is 3.0 cm above the table \(over it\)"):
+        check_table_clearance(ROBOT, q, min(heights) - 0.03, margin=margin)
+    # far from the footprint nothing counts; a model without clearance frames checks nothing
+    assert check_table_clearance(ROBOT, q, min(heights) - 0.03, margin=-1.0) == np.inf
+    kuka = KukaLwrModel()
+    assert kuka.clearance_frames == ()
+    assert check_table_clearance(kuka, np.zeros((3, kuka.nq)), 10.0) == np.inf
+    with pytest.raises(UnsafeCommandError, match="shape"):
+        check_table_clearance(ROBOT, q[:, :3], table)

@@ -11,8 +11,9 @@ from hypothesis import strategies as st
 
 from tableclean.cleaning_pipeline import random_table_scene
 from tableclean.control import SpongeContact, TrackerConfig, TrajectoryTracker
+from tableclean.control.command_safety import TABLE_CLEARANCE
 from tableclean.control.trajectory_tracker import CLOSED_LOOP_TRACKING
-from tableclean.errors import OutOfReachError, TableCleanError, TrajectoryInputError
+from tableclean.errors import OutOfReachError, TableCleanError, TrajectoryInputError, UnsafeCommandError
 from tableclean.robots import ICubArmModel, KukaLwrModel
 from tableclean.robots.icub import ICUB_TABLE_X, ICUB_TABLE_Y, NEUTRAL_ARM, arm_joint_names
 from tableclean.sim.wipe_teacher import TeacherConfig, lentil_drag, marker_wipe
@@ -111,21 +112,29 @@ def _idle_arm_clearance(robot: ICubArmModel, qs: np.ndarray, height: float) -> f
 
 @pytest.mark.parametrize("arm", ["left", "right"])
 def test_the_idle_arm_stays_clear_of_the_table_while_the_other_one_wipes(arm: str) -> None:
-    """The torso bends and turns the idle arm along: raised (IDLE_ARM), it keeps above the table."""
+    """The torso bends and turns the idle arm along: raised (IDLE_ARM), it keeps above the table,
+    and the tracker refuses a model whose idle arm hangs (the neutral posture) through it."""
     robot = ICubArmModel(arm)
     idle_arm = "right" if arm == "left" else "left"
     neutral = dict(zip(arm_joint_names(idle_arm)[3:], map(float, NEUTRAL_ARM), strict=True))
     hanging = ICubArmModel(arm, locked=neutral)
-    lowest, lowest_hanging = np.inf, np.inf
+    hanging_tracker = TrajectoryTracker(hanging)
+    lowest, refused = np.inf, 0
     for k, height in enumerate((-0.01, -0.05, -0.10, -0.15)):
         scene = random_table_scene(7000 + k, "lentils" if k % 2 else "marker", arm, height)
         teacher = marker_wipe if scene.strokes else lentil_drag
         demo = teacher(scene, np.random.default_rng(k), TeacherConfig(variability=0.0))
         tracked = TRACKERS[arm].track(demo.points, height, duration=demo.duration)
-        lowest = min(lowest, _idle_arm_clearance(robot, tracked.q[::4], height))
-        lowest_hanging = min(lowest_hanging, _idle_arm_clearance(hanging, tracked.q[::4], height))
+        clearance = _idle_arm_clearance(robot, tracked.q, height)
+        assert tracked.safety.min_table_clearance == pytest.approx(clearance, abs=1e-9)
+        lowest = min(lowest, clearance)
+        # the same joint motion with the idle arm hanging (the free joints do not see it)
+        if _idle_arm_clearance(hanging, tracked.q, height) < TABLE_CLEARANCE:
+            with pytest.raises(UnsafeCommandError, match="above the table"):
+                hanging_tracker.track(demo.points, height, duration=demo.duration)
+            refused += 1
     assert lowest > 0.10
-    assert lowest_hanging < 0.0  # the neutral arm, hanging, went through the table
+    assert refused >= 2  # the hanging arm went through the table on the lower tables
 
 
 def test_first_sample_is_the_current_configuration_and_motion_starts_at_rest() -> None:
