@@ -4,7 +4,8 @@ r"""Training of both planners: ``tableclean train``, ``python -m tableclean.lear
 none; ``lr_drop_epochs`` runs the last epochs at a tenth of it), batch 200, the paper-1 loss
 (eq. 7) with gamma = 100, the data set's 70/30 split, the epoch count a setting; optional
 factor-21 augmentation (:class:`WipeAugmenter`) and bf16 autocast on the CPU. The output bias
-starts from an EM fit of the training trajectories. MAE is the mean over the 200 points and both
+starts from an EM fit of the training trajectories. ``small-anchored`` adds an anchor term to
+eq. 7 (``TrainConfig.anchor_weight``). MAE is the mean over the 200 points and both
 coordinates of |mu(n) - T(n)| [m]; paper 1 reports it in cm. Train metrics come from the
 training passes (augmented, dropout on); test metrics from an eval pass over the test split.
 ``test_mae_mean_m`` is the MAE of the mean training trajectory on the test split, the baseline a
@@ -88,7 +89,7 @@ import os
 import sys
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 from typing import Any, Literal, NamedTuple
 
@@ -135,6 +136,8 @@ METRICS_NAME = "metrics.csv"
 CURVES_NAME = "curves.png"
 #: Training-config fields that may change between a run and its resumption.
 RUNTIME_FIELDS = ("device", "threads", "num_workers", "plot_every")
+#: The distance that makes the anchor term of ``small-anchored`` 1 [m] (``TrainConfig.anchor_weight``).
+ANCHOR_SCALE_M = 0.01
 
 
 class StageSchedule(NamedTuple):
@@ -200,8 +203,17 @@ class TrainConfig:
         lr_drop_epochs: GMM: run the last this many epochs at a tenth of ``learning_rate``;
             0 (default): a constant rate.
         gamma: gain of the covariance term of paper 1 eq. 7.
+        anchor_weight: ``small-anchored``: gain of the anchor term added to eq. 7,
+            |anchor - c|^2 / (1 cm)^2 with c the demonstrated path's centre (the mean of its 200
+            points); 0 leaves the anchor to eq. 7 alone. Paper 2 trains its soft-argmax on the
+            object's position first for the same reason: the anchor starts at the image's
+            middle, and without the term the output bias takes up the mean offset before the
+            anchor map learns to find the dirt.
         dropout: GMM dropout on the fully connected layers; None: the architecture's default.
         augment_factor: GMM augmentation factor (21 in paper 1); 1 trains on the demos as stored.
+        augment_max_shift_m: the augmentation's largest shift (x, y) [m]; None: the augmenter's
+            default (``WipeAugmentationConfig.max_shift_m``); (0, 0) keeps the dirt where the
+            camera saw it.
         seed: seed of everything random.
         device: ``"cpu"``, ``"cuda"`` or ``"auto"`` (CUDA when available).
         threads: torch CPU threads; None: all cores, shared among the local ranks.
@@ -224,8 +236,10 @@ class TrainConfig:
     learning_rate: float = 1e-3
     lr_drop_epochs: int = 0
     gamma: float = GAMMA_PAPER
+    anchor_weight: float = 1.0
     dropout: float | None = None
     augment_factor: int = 1
+    augment_max_shift_m: tuple[float, float] | None = None
     seed: int = 0
     device: str = "cpu"
     threads: int | None = None
@@ -271,12 +285,28 @@ class TrainConfig:
             raise LearningInputError(f"stage3_lr: expected > 0, got {self.stage3_lr}.")
         if not (math.isfinite(self.gamma) and self.gamma >= 0):
             raise LearningInputError(f"gamma: expected >= 0, got {self.gamma}.")
+        if not (math.isfinite(self.anchor_weight) and self.anchor_weight >= 0):
+            raise LearningInputError(f"anchor_weight: expected >= 0, got {self.anchor_weight}.")
         if self.device not in ("cpu", "cuda", "auto"):
             raise LearningInputError(f"device: expected 'cpu', 'cuda' or 'auto', got {self.device!r}.")
         if self.device == "cuda" and not torch.cuda.is_available():
             raise LearningInputError("device: 'cuda' asked for, but torch sees no CUDA device; use 'cpu'.")
+        if self.augment_max_shift_m is not None:
+            shift = tuple(float(m) for m in self.augment_max_shift_m)
+            if len(shift) != 2:
+                raise LearningInputError(f"augment_max_shift_m: expected (x, y) [m], got {shift}.")
+            object.__setattr__(self, "augment_max_shift_m", shift)
         if self.planner == "gmm":
             GmmPlannerConfig(arch=self.arch, dropout=self.dropout)  # type: ignore[arg-type]
+            self.augmentation()
+
+    def augmentation(self) -> WipeAugmentationConfig:
+        """The GMM augmentation's settings."""
+        config = WipeAugmentationConfig(factor=self.augment_factor, seed=self.seed)
+        if self.augment_max_shift_m is None:
+            return config
+        x, y = self.augment_max_shift_m
+        return replace(config, max_shift_m=(x, y))
 
     @property
     def global_batch(self) -> int:
@@ -607,11 +637,7 @@ class _GmmTask(_Task):
         network = GmmNetwork(planner_config)
         self.planner_config = planner_config
         self.planner = planner = GmmPlanner(planner_config, network)
-        augmenter = (
-            WipeAugmenter(WipeAugmentationConfig(factor=config.augment_factor, seed=config.seed))
-            if config.augment_factor > 1
-            else None
-        )
+        augmenter = WipeAugmenter(config.augmentation()) if config.augment_factor > 1 else None
         self.train_view = WipeTorchDataset(dataset, "train", augmenter=augmenter)
         test_view = WipeTorchDataset(dataset, "test")
 
@@ -651,6 +677,9 @@ class _GmmTask(_Task):
             raise TypeError("expected a GmmNetwork")
         result = network.regress(outputs.float())
         loss = trajectory_loss(targets, result.means, result.covariances, self.config.gamma).total
+        if network.anchor_map is not None and self.config.anchor_weight > 0.0:
+            miss = network.anchor(images) - targets.mean(dim=1)  # (B, 2) [m]
+            loss = loss + self.config.anchor_weight * (miss / ANCHOR_SCALE_M).square().sum(dim=1)
         absolute = (result.means.detach() - targets).abs().mean(dim=(1, 2))
         return loss.sum(), [float(absolute.sum())]
 
@@ -1064,8 +1093,18 @@ def add_train_arguments(parser: argparse.ArgumentParser) -> None:
         "--lr-drop-epochs", type=int, default=0, help="GMM: the last N epochs at a tenth of --lr (default 0)"
     )
     parser.add_argument("--gamma", type=float, default=GAMMA_PAPER, help="paper-1 loss gamma (default 100)")
+    parser.add_argument(
+        "--anchor-weight", type=float, default=1.0, help="small-anchored: gain of the anchor term (default 1)"
+    )
     parser.add_argument("--dropout", type=float, help="GMM dropout (default 0.5 alexnet, 0 small)")
     parser.add_argument("--augment", type=int, default=1, help="GMM augmentation factor (paper 1: 21)")
+    parser.add_argument(
+        "--augment-max-shift",
+        type=float,
+        nargs=2,
+        metavar=("X", "Y"),
+        help="GMM augmentation: largest shift in x and y [m] (default 0.08 0.12)",
+    )
     parser.add_argument("--seed", type=int, default=0, help="seed of everything random (default 0)")
     parser.add_argument("--device", choices=("cpu", "cuda", "auto"), default="cpu", help="default cpu")
     parser.add_argument("--threads", type=int, help="torch CPU threads (default: all, shared by local ranks)")
@@ -1093,8 +1132,10 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         learning_rate=args.lr,
         lr_drop_epochs=args.lr_drop_epochs,
         gamma=args.gamma,
+        anchor_weight=args.anchor_weight,
         dropout=args.dropout,
         augment_factor=args.augment,
+        augment_max_shift_m=tuple(args.augment_max_shift) if args.augment_max_shift else None,
         seed=args.seed,
         device=args.device,
         threads=args.threads,

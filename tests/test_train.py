@@ -403,3 +403,46 @@ def test_tableclean_train_command(wipe_set: Path, tmp_path: Path, capsys: pytest
     assert "--resume" in capsys.readouterr().err
     with pytest.raises(LearningInputError, match="augment_factor"):
         TrainConfig(augment_factor=0)
+
+
+def test_the_anchor_term_teaches_small_anchored_where_the_paths_lie(wipe_set: Path, tmp_path: Path) -> None:
+    """Eq. 7 alone leaves the anchor near the image's middle (the output bias takes up the offset);
+    the anchor term pulls it onto the demonstrated paths' centres."""
+
+    def anchor_miss(planner: object) -> float:
+        assert isinstance(planner, GmmPlanner)
+        with DemoDataset(wipe_set, WipeDemo) as dataset:
+            demos = [dataset[int(i)] for i in dataset.split("test")]
+        network = planner.network.eval()
+        images = torch.stack([torch.from_numpy(d.virtual_image).permute(2, 0, 1) for d in demos])
+        with torch.no_grad():
+            anchors = network.anchor(network.prepare(images.float() / 255.0)).numpy()
+        centres = np.stack([d.trajectory.mean(axis=0) for d in demos])
+        return float(np.linalg.norm(anchors - centres, axis=1).mean())
+
+    config = TrainConfig(
+        arch="small-anchored", epochs=30, batch_size=14, learning_rate=5e-3, seed=3, threads=1
+    )
+    taught = train(config, wipe_set, tmp_path / "taught", progress=False)
+    alone = train(
+        dataclasses.replace(config, anchor_weight=0.0), wipe_set, tmp_path / "alone", progress=False
+    )
+    untrained = train(
+        dataclasses.replace(config, epochs=1, learning_rate=1e-9), wipe_set, tmp_path / "u", progress=False
+    )
+    start = anchor_miss(untrained.planner)
+    assert start > 0.1  # the image's middle is far from the stains
+    assert anchor_miss(taught.planner) < 0.5 * min(start, anchor_miss(alone.planner))
+    assert taught.history[-1]["test_mae_m"] < taught.history[-1]["test_mae_mean_m"]
+    with pytest.raises(LearningInputError, match="anchor_weight"):
+        TrainConfig(anchor_weight=-1.0)
+
+
+def test_the_augmentation_shift_can_be_narrowed_or_turned_off() -> None:
+    assert TrainConfig(augment_factor=3).augmentation().max_shift_m == (0.08, 0.12)
+    off = TrainConfig(augment_factor=3, augment_max_shift_m=(0, 0))
+    assert off.augmentation().max_shift_m == (0.0, 0.0) and off.augmentation().factor == 3
+    with pytest.raises(LearningInputError, match="augment_max_shift_m"):
+        TrainConfig(augment_max_shift_m=(0.1, 0.1, 0.1))  # type: ignore[arg-type]
+    with pytest.raises(LearningInputError, match="max_shift_m"):
+        TrainConfig(augment_max_shift_m=(-0.1, 0.1))
