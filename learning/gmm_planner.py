@@ -311,15 +311,15 @@ class GmmNetwork(nn.Module):
         logits = self.anchor_map(first).float()[:, 0]  # (B, 30, 40)
         _, rows, cols = logits.shape
         position = spatial_soft_argmax(logits)  # (index - size / 2) / (size / 2), (row, column)
-        index = position * torch.tensor([rows / 2, cols / 2]) + torch.tensor([rows / 2, cols / 2])
-        pixels = index * _FIRST_MAP_CELL_PX + _FIRST_MAP_CELL_PX / 2  # virtual (row, column) [px]
-        return pixels / _PX_PER_M - torch.tensor([_ROW_OFFSET_M, _COLUMN_OFFSET_M])
+        half = torch.tensor([rows / 2, cols / 2], device=logits.device)
+        pixels = (position * half + half) * _FIRST_MAP_CELL_PX + _FIRST_MAP_CELL_PX / 2  # virtual px
+        return pixels / _PX_PER_M - torch.tensor([_ROW_OFFSET_M, _COLUMN_OFFSET_M], device=logits.device)
 
     def _mean_offsets(self, anchor: torch.Tensor) -> torch.Tensor:
         """(B, 2) anchors -> (B, 45) added to the outputs: (0, x, y) on each mean, 0 elsewhere."""
         k = self.config.n_components
         per_mean = torch.cat([torch.zeros_like(anchor[:, :1]), anchor], dim=1)  # (B, 3): t, x, y
-        rest = torch.zeros(anchor.shape[0], self.parameterisation.n_outputs - 3 * k, dtype=anchor.dtype)
+        rest = anchor.new_zeros(anchor.shape[0], self.parameterisation.n_outputs - 3 * k)
         return torch.cat([per_mean.repeat(1, k), rest], dim=1)
 
     def keypoints(self, prepared: torch.Tensor) -> torch.Tensor:
