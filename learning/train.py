@@ -208,7 +208,9 @@ class TrainConfig:
             points); 0 leaves the anchor to eq. 7 alone. Paper 2 trains its soft-argmax on the
             object's position first for the same reason: the anchor starts at the image's
             middle, and without the term the output bias takes up the mean offset before the
-            anchor map learns to find the dirt.
+            anchor map learns to find the dirt. The loss columns of ``metrics.csv`` include the
+            term. On the tests' synthetic stains the anchor then finds them; on the shipped
+            wipe set it settled on the table's corner and edges (README, "Also tried").
         dropout: GMM dropout on the fully connected layers; None: the architecture's default.
         augment_factor: GMM augmentation factor (21 in paper 1); 1 trains on the demos as stored.
         augment_max_shift_m: the augmentation's largest shift (x, y) [m]; None: the augmenter's
