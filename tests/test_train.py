@@ -414,7 +414,7 @@ def test_the_anchor_term_teaches_small_anchored_where_the_paths_lie(wipe_set: Pa
         with DemoDataset(wipe_set, WipeDemo) as dataset:
             demos = [dataset[int(i)] for i in dataset.split("test")]
         network = planner.network.eval()
-        images = torch.stack([torch.from_numpy(d.virtual_image).permute(2, 0, 1) for d in demos])
+        images = torch.from_numpy(np.stack([d.virtual_image for d in demos])).permute(0, 3, 1, 2)
         with torch.no_grad():
             anchors = network.anchor(network.prepare(images.float() / 255.0)).numpy()
         centres = np.stack([d.trajectory.mean(axis=0) for d in demos])
