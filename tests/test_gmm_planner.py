@@ -152,16 +152,15 @@ def test_small_coords_sees_each_pixels_row_and_column_beside_its_colour() -> Non
         torch.testing.assert_close(network(prepared), plain(prepared))
 
 
-def test_small_keypoints_follow_a_bright_patch_finer_than_the_trunks_grid() -> None:
-    torch.manual_seed(0)
-    network = GmmNetwork(GmmPlannerConfig(arch="small-keypoints", output_weight_std=0.5))
-    branch = network.keypoint_maps
+def _read_brightness(network: GmmNetwork, branch: torch.nn.Sequential | None) -> None:
+    """Set the first convolution and a soft-argmax branch (3 x 3, ReLU, 1 x 1) so that every
+    logit map is 40 x the brightness of the 4 x 4 input patch under its cell."""
     first = network.features[0]
     assert branch is not None and isinstance(first, torch.nn.Conv2d)
     spread, pick = branch[0], branch[2]
     assert isinstance(spread, torch.nn.Conv2d) and isinstance(pick, torch.nn.Conv2d)
     assert first.bias is not None and spread.bias is not None and pick.bias is not None
-    with torch.no_grad():  # every map: 40 x the brightness of the 4 x 4 patch under its cell
+    with torch.no_grad():
         first.weight.fill_(1.0 / 48.0)
         first.bias.fill_(1.0)  # black (-1) -> 0, white (+1) -> 2
         spread.weight.zero_()
@@ -171,11 +170,18 @@ def test_small_keypoints_follow_a_bright_patch_finer_than_the_trunks_grid() -> N
         pick.weight.fill_(40.0 / 16.0)
         pick.bias.zero_()
 
-    def patch_at(row: int, col: int) -> torch.Tensor:
-        prepared = -torch.ones(1, 3, 120, 160)
-        prepared[:, :, row : row + 4, col : col + 4] = 1.0  # one cell of the 30 x 40 map
-        return prepared
 
+def patch_at(row: int, col: int) -> torch.Tensor:
+    """A black prepared input with one white 4 x 4 patch: one cell of the 30 x 40 map."""
+    image = -torch.ones(1, 3, 120, 160)
+    image[:, :, row : row + 4, col : col + 4] = 1.0
+    return image
+
+
+def test_small_keypoints_follow_a_bright_patch_finer_than_the_trunks_grid() -> None:
+    torch.manual_seed(0)
+    network = GmmNetwork(GmmPlannerConfig(arch="small-keypoints", output_weight_std=0.5))
+    _read_brightness(network, network.keypoint_maps)
     near, far = network.keypoints(patch_at(40, 60)), network.keypoints(patch_at(48, 72))
     assert near.shape == (1, 32, 2)
     # the patch moved 2 cells down and 3 right: (2 / 15, 3 / 20) in the soft-argmax's units
@@ -211,26 +217,7 @@ def test_small_anchored_moves_every_mean_with_the_anchor_which_follows_a_bright_
     mean_path = torch.as_tensor(training.mean(axis=0), dtype=torch.float32)
     with torch.no_grad():
         assert float((quiet.regress(quiet(prepared)).means - mean_path).abs().mean()) < 6e-3
-    branch, first = network.anchor_map, network.features[0]
-    assert branch is not None and isinstance(first, torch.nn.Conv2d)
-    spread, pick = branch[0], branch[2]
-    assert isinstance(spread, torch.nn.Conv2d) and isinstance(pick, torch.nn.Conv2d)
-    assert first.bias is not None and spread.bias is not None and pick.bias is not None
-    with torch.no_grad():  # the logit: 40 x the brightness of the 4 x 4 patch under a cell
-        first.weight.fill_(1.0 / 48.0)
-        first.bias.fill_(1.0)  # black (-1) -> 0, white (+1) -> 2
-        spread.weight.zero_()
-        spread.bias.zero_()
-        for c in range(16):
-            spread.weight[c, c, 1, 1] = 1.0
-        pick.weight.fill_(40.0 / 16.0)
-        pick.bias.zero_()
-
-    def patch_at(row: int, col: int) -> torch.Tensor:
-        image = -torch.ones(1, 3, 120, 160)
-        image[:, :, row : row + 4, col : col + 4] = 1.0  # one cell of the 30 x 40 map
-        return image
-
+    _read_brightness(network, network.anchor_map)
     near, far = patch_at(40, 60), patch_at(48, 72)
     # cell (10, 15) spans virtual rows 80-88 and columns 120-128: x = 84 / 240 - 1, y = 124 / 240 - 2 / 3
     torch.testing.assert_close(
