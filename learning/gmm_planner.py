@@ -66,6 +66,7 @@ from numpy.typing import ArrayLike, NDArray
 from torch import nn
 
 from tableclean.errors import LearningInputError, NotFittedError
+from tableclean.learning.augmentation import VIRTUAL_ORIGIN_M, VIRTUAL_PX_PER_M
 from tableclean.learning.ddmp_planner import spatial_soft_argmax
 from tableclean.learning.gaussian_mixture import GaussianMixture
 from tableclean.learning.gmm_parameterisation import GmmParameterisation
@@ -85,14 +86,14 @@ GmmArch = Literal["small", "small-coords", "small-keypoints", "small-anchored", 
 GMM_ARCHS: tuple[str, ...] = ("small", "small-coords", "small-keypoints", "small-anchored", "alexnet")
 #: Keypoints of ``small-keypoints``: soft-argmax maps, each giving one (row, column).
 GMM_KEYPOINTS = 32
-#: Virtual image resolution [px/m] and the offsets of paper 1 eq. 3 [m]: row = (x + 1) h,
-#: column = (y + 2/3) h. ``small-anchored`` turns its soft-argmax into (x, y) with them.
-_PX_PER_M, _ROW_OFFSET_M, _COLUMN_OFFSET_M = 240.0, 1.0, 2.0 / 3.0
 #: Virtual pixels per cell of the first convolution's 30 x 40 map (2 x 2 averaging, stride 4).
 _FIRST_MAP_CELL_PX = 8
 #: Where the anchor of an untrained ``small-anchored`` network lies: the virtual image's
 #: middle (row 120, column 160) in frame O [m].
-UNTRAINED_ANCHOR_M = (120.0 / _PX_PER_M - _ROW_OFFSET_M, 160.0 / _PX_PER_M - _COLUMN_OFFSET_M)
+UNTRAINED_ANCHOR_M = (
+    120.0 / VIRTUAL_PX_PER_M - VIRTUAL_ORIGIN_M[0],
+    160.0 / VIRTUAL_PX_PER_M - VIRTUAL_ORIGIN_M[1],
+)
 
 
 @dataclass(frozen=True)
@@ -313,7 +314,7 @@ class GmmNetwork(nn.Module):
         position = spatial_soft_argmax(logits)  # (index - size / 2) / (size / 2), (row, column)
         half = torch.tensor([rows / 2, cols / 2], device=logits.device)
         pixels = (position * half + half) * _FIRST_MAP_CELL_PX + _FIRST_MAP_CELL_PX / 2  # virtual px
-        return pixels / _PX_PER_M - torch.tensor([_ROW_OFFSET_M, _COLUMN_OFFSET_M], device=logits.device)
+        return pixels / VIRTUAL_PX_PER_M - torch.tensor(VIRTUAL_ORIGIN_M, device=logits.device)
 
     def _mean_offsets(self, anchor: torch.Tensor) -> torch.Tensor:
         """(B, 2) anchors -> (B, 45) added to the outputs: (0, x, y) on each mean, 0 elsewhere."""
