@@ -5,7 +5,7 @@ nothing robot-specific.
 - :class:`GaussianMixture`: EM with k-means++ seeding and covariance regularisation.
 - :func:`gaussian_mixture_regression` (torch, batched, differentiable) and
   :func:`gaussian_mixture_regression_numpy` (paper 1, II-C).
-- :func:`trajectory_loss`: paper 1, eq. 7.
+- :func:`trajectory_loss`: paper 1, eq. 7; :func:`coverage_loss`, a term beside it (not in the paper).
 - :class:`Dmp`, :func:`rollout`, :func:`rollout_torch`: paper 2, eqs. 1-2.
 - :class:`TpDmp`: paper 2, II-B, the teacher of the D-DMP.
 - :class:`DatasetWriter`, :class:`DemoDataset`: demonstration sets on disk (HDF5,
@@ -64,9 +64,16 @@ from tableclean.learning.planner_evaluation import (
 )
 from tableclean.learning.tp_dmp import TpDmp, TpDmpConfig
 from tableclean.learning.train import TrainConfig, TrainResult, train
-from tableclean.learning.trajectory_loss import GAMMA_PAPER, TrajectoryLoss, trajectory_loss
+from tableclean.learning.trajectory_loss import (
+    COVERAGE_SCALE_M,
+    GAMMA_PAPER,
+    TrajectoryLoss,
+    coverage_loss,
+    trajectory_loss,
+)
 
 __all__ = [
+    "COVERAGE_SCALE_M",
     "GAMMA_PAPER",
     "PAPER_FACTOR",
     "DatasetWriter",
@@ -108,6 +115,7 @@ __all__ = [
     "WipeTorchDataset",
     "basis_forcing",
     "clock",
+    "coverage_loss",
     "evaluate_ddmp",
     "evaluate_gmm",
     "forcing_nrms",

@@ -5,11 +5,12 @@ none; ``lr_drop_epochs`` runs the last epochs at a tenth of it), batch 200, the 
 (eq. 7) with gamma = 100, the data set's 70/30 split, the epoch count a setting; optional
 factor-21 augmentation (:class:`WipeAugmenter`) and bf16 autocast on the CPU. The output bias
 starts from an EM fit of the training trajectories. ``small-anchored`` adds an anchor term to
-eq. 7 (``TrainConfig.anchor_weight``). MAE is the mean over the 200 points and both
-coordinates of |mu(n) - T(n)| [m]; paper 1 reports it in cm. Train metrics come from the
-training passes (augmented, dropout on); test metrics from an eval pass over the test split.
-``test_mae_mean_m`` is the MAE of the mean training trajectory on the test split, the baseline a
-planner must beat.
+eq. 7 (``TrainConfig.anchor_weight``); ``coverage_weight`` adds the coverage term of
+:func:`~tableclean.learning.trajectory_loss.coverage_loss` for the demos of ``coverage_tasks``.
+MAE is the mean over the 200 points and both coordinates of |mu(n) - T(n)| [m]; paper 1
+reports it in cm. Train metrics come from the training passes (augmented, dropout on); test
+metrics from an eval pass over the test split. ``test_mae_mean_m`` is the MAE of the mean
+training trajectory on the test split, the baseline a planner must beat.
 
 **Deep-DMP planner** (paper 2, III-A.3), three stages, each ``epochs`` long unless
 ``stage_epochs`` says otherwise, with Adam (beta 0.9, 0.999, eps 1e-8), MSE and batches of 100
@@ -112,6 +113,7 @@ from tableclean.learning.checkpoint import read_checkpoint, write_checkpoint
 from tableclean.learning.ddmp_planner import DdmpNetwork, DdmpPlanner, DdmpPlannerConfig, px_to_position
 from tableclean.learning.demo_dataset import (
     SCHEMA_VERSION,
+    WIPE_TASKS,
     DemoDataset,
     SweepAugmenterLike,
     SweepDemo,
@@ -127,7 +129,7 @@ from tableclean.learning.gmm_planner import (
     input_support,
 )
 from tableclean.learning.planner import Planner
-from tableclean.learning.trajectory_loss import GAMMA_PAPER, trajectory_loss
+from tableclean.learning.trajectory_loss import GAMMA_PAPER, coverage_loss, trajectory_loss
 
 PlannerKind = Literal["gmm", "ddmp"]
 PLANNERS: tuple[str, ...] = ("gmm", "ddmp")
@@ -211,6 +213,15 @@ class TrainConfig:
             anchor map learns to find the dirt. The loss columns of ``metrics.csv`` include the
             term. On the tests' synthetic stains the anchor then finds them; on the shipped
             wipe set it settled on the table's corner and edges (README, "Also tried").
+        coverage_weight: GMM: gain of the coverage term added to eq. 7 for the demos of
+            ``coverage_tasks``, the mean over the demonstrated points of their squared distance
+            to the nearest planned point over (1 cm)^2 (:func:`coverage_loss`); 0 (default):
+            eq. 7 alone, as paper 1. Eq. 7 holds the plan to the demo sample by sample, and
+            the network draws the marker wipes at about half their demos' length (README);
+            the term asks that the plan pass over every demonstrated point, whenever it does.
+        coverage_tasks: the wipe tasks the coverage term applies to: ``"wipe-marker"`` (the
+            default: a wipe must pass over the ink) and ``"wipe-lentils"`` (a drag is
+            judged by where it ends, which eq. 7 holds).
         dropout: GMM dropout on the fully connected layers; None: the architecture's default.
         augment_factor: GMM augmentation factor (21 in paper 1); 1 trains on the demos as stored.
         augment_max_shift_m: the augmentation's largest shift (x, y) [m]; None: the augmenter's
@@ -239,6 +250,8 @@ class TrainConfig:
     lr_drop_epochs: int = 0
     gamma: float = GAMMA_PAPER
     anchor_weight: float = 1.0
+    coverage_weight: float = 0.0
+    coverage_tasks: tuple[str, ...] = ("wipe-marker",)
     dropout: float | None = None
     augment_factor: int = 1
     augment_max_shift_m: tuple[float, float] | None = None
@@ -289,6 +302,14 @@ class TrainConfig:
             raise LearningInputError(f"gamma: expected >= 0, got {self.gamma}.")
         if not (math.isfinite(self.anchor_weight) and self.anchor_weight >= 0):
             raise LearningInputError(f"anchor_weight: expected >= 0, got {self.anchor_weight}.")
+        if not (math.isfinite(self.coverage_weight) and self.coverage_weight >= 0):
+            raise LearningInputError(f"coverage_weight: expected >= 0, got {self.coverage_weight}.")
+        object.__setattr__(self, "coverage_tasks", tuple(self.coverage_tasks))
+        unknown = sorted(set(self.coverage_tasks) - set(WIPE_TASKS))
+        if unknown or not self.coverage_tasks:
+            raise LearningInputError(
+                f"coverage_tasks: expected one or more of {', '.join(WIPE_TASKS)}, got {self.coverage_tasks}."
+            )
         if self.device not in ("cpu", "cuda", "auto"):
             raise LearningInputError(f"device: expected 'cpu', 'cuda' or 'auto', got {self.device!r}.")
         if self.device == "cuda" and not torch.cuda.is_available():
@@ -643,11 +664,21 @@ class _GmmTask(_Task):
         self.train_view = WipeTorchDataset(dataset, "train", augmenter=augmenter)
         test_view = WipeTorchDataset(dataset, "test")
 
-        def transform(sample: Any) -> tuple[torch.Tensor, ...]:
-            return network.prepare(sample.image[None])[0], sample.trajectory
+        covered = np.isin(dataset.tasks(), config.coverage_tasks)  # (demos,) the coverage term's demos
 
-        self.train_samples = _Samples(self.train_view, transform, len(self.train_view), augmenter is None)
-        self.test_samples = _Samples(test_view, transform, len(test_view), True)
+        def transform_of(view: WipeTorchDataset) -> Callable[[Any], tuple[torch.Tensor, ...]]:
+            factor = view.factor  # a sample's augmented index is demo * factor + variant
+
+            def transform(sample: Any) -> tuple[torch.Tensor, ...]:
+                demo = int(sample.augmented_index) // factor
+                return network.prepare(sample.image[None])[0], sample.trajectory, torch.tensor(covered[demo])
+
+            return transform
+
+        self.train_samples = _Samples(
+            self.train_view, transform_of(self.train_view), len(self.train_view), augmenter is None
+        )
+        self.test_samples = _Samples(test_view, transform_of(test_view), len(test_view), True)
         train_paths = np.stack(
             [dataset.read_fields(int(i), ("trajectory",))["trajectory"] for i in dataset.split("train")]
         )
@@ -671,7 +702,7 @@ class _GmmTask(_Task):
     def step(
         self, model: nn.Module, batch: tuple[torch.Tensor, ...], stage: int
     ) -> tuple[torch.Tensor, list[float]]:
-        images, targets = batch
+        images, targets, covered = batch
         with torch.autocast(images.device.type, dtype=torch.bfloat16, enabled=self.config.bf16):
             outputs = model(images)
         network = self.planner.network
@@ -682,6 +713,9 @@ class _GmmTask(_Task):
         if network.anchor_map is not None and self.config.anchor_weight > 0.0:
             miss = network.anchor(images) - targets.mean(dim=1)  # (B, 2) [m]
             loss = loss + self.config.anchor_weight * (miss / ANCHOR_SCALE_M).square().sum(dim=1)
+        if self.config.coverage_weight > 0.0:
+            coverage = coverage_loss(targets, result.means)
+            loss = loss + self.config.coverage_weight * torch.where(covered, coverage, 0.0)
         absolute = (result.means.detach() - targets).abs().mean(dim=(1, 2))
         return loss.sum(), [float(absolute.sum())]
 
@@ -1098,6 +1132,19 @@ def add_train_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--anchor-weight", type=float, default=1.0, help="small-anchored: gain of the anchor term (default 1)"
     )
+    parser.add_argument(
+        "--coverage-weight",
+        type=float,
+        default=0.0,
+        help="GMM: gain of the coverage term beside eq. 7 (default 0: eq. 7 alone)",
+    )
+    parser.add_argument(
+        "--coverage-tasks",
+        nargs="+",
+        choices=WIPE_TASKS,
+        default=["wipe-marker"],
+        help="GMM: the tasks whose demos the coverage term applies to (default wipe-marker)",
+    )
     parser.add_argument("--dropout", type=float, help="GMM dropout (default 0.5 alexnet, 0 small)")
     parser.add_argument("--augment", type=int, default=1, help="GMM augmentation factor (paper 1: 21)")
     parser.add_argument(
@@ -1135,6 +1182,8 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         lr_drop_epochs=args.lr_drop_epochs,
         gamma=args.gamma,
         anchor_weight=args.anchor_weight,
+        coverage_weight=args.coverage_weight,
+        coverage_tasks=tuple(args.coverage_tasks),
         dropout=args.dropout,
         augment_factor=args.augment,
         augment_max_shift_m=tuple(args.augment_max_shift) if args.augment_max_shift else None,

@@ -4,7 +4,9 @@ r"""The training loss of paper 1, eq. 7: a covariance-weighted error plus a cova
     e(n) = T_xy(n) - mu(n),
 
 with mu(n) and Sigma(n) the GMR mean and covariance at sample n (see
-:mod:`tableclean.learning.gmr`) and gamma = 100 as in the paper.
+:mod:`tableclean.learning.gmr`) and gamma = 100 as in the paper. :func:`coverage_loss` is
+an optional term beside it, not in the paper: how far the demonstrated points lie from the
+planned path, whatever the timing.
 """
 
 from __future__ import annotations
@@ -105,3 +107,43 @@ def trajectory_loss(
     )
     penalty = frobenius.mean(-1)
     return TrajectoryLoss(mahalanobis + gamma * penalty, mahalanobis, penalty)
+
+
+COVERAGE_SCALE_M = 0.01
+"""The distance that makes one demonstrated point's coverage term 1 [m] (:func:`coverage_loss`)."""
+
+
+def coverage_loss(target: torch.Tensor, means: torch.Tensor, scale: float = COVERAGE_SCALE_M) -> torch.Tensor:
+    r"""How far the demonstrated points lie from the planned path, whatever the timing.
+
+        C = (1 / K) sum_k min_n |T_xy(k) - mu(n)|^2 / scale^2,
+
+    the one-sided Chamfer distance from the demonstration to the plan. It is zero when
+    every demonstrated point lies on the plan (a plan may be longer and still score zero)
+    and grows as the plan leaves parts of the demonstration out. Eq. 7 compares the two
+    paths sample by sample, so a network unsure of when a wipe's strokes turn regresses
+    to their mean, a short stroke over the stain's middle; this term does not care when
+    the plan passes a point, only that it does, which is what wiping ink off asks of
+    the sponge. Not in paper 1: :class:`~tableclean.learning.train.TrainConfig`'s
+    ``coverage_weight`` adds it to eq. 7.
+
+    Args:
+        target: (B, K, D) demonstrated points [m].
+        means: (B, N, D) planned points [m].
+        scale: the distance whose square is one unit of the term [m], > 0.
+
+    Returns:
+        (B,) the term per trajectory [dimensionless].
+
+    Raises:
+        LearningInputError: on wrong shapes or dtypes, non-finite values, or scale <= 0.
+    """
+    for name, value in (("target", target), ("means", means)):
+        check_floating_tensor(name, value)
+        check_finite(name, value)
+    sizes = check_shape("target", target, ("B", "K", "D"))
+    check_shape("means", means, (sizes["B"], "N", sizes["D"]))
+    if not 0.0 < scale < float("inf"):
+        raise LearningInputError(f"scale must be a finite distance > 0 [m], got {scale!r}")
+    squared = (target[:, :, None, :] - means[:, None, :, :]).square().sum(-1)  # (B, K, N)
+    return squared.min(dim=2).values.mean(dim=1) / scale**2

@@ -24,7 +24,7 @@ from tableclean.learning.ddmp_planner import DdmpNetwork, DdmpPlanner, DdmpPlann
 from tableclean.learning.demo_dataset import DatasetWriter, DemoDataset, SplitConfig, SweepDemo, WipeDemo
 from tableclean.learning.gmm_planner import GmmPlanner
 from tableclean.learning.planner import load
-from tableclean.learning.planner_evaluation import evaluate_ddmp, load_split
+from tableclean.learning.planner_evaluation import evaluate_ddmp, load_split, path_length
 from tableclean.learning.train import (
     DDMP_SCHEDULES,
     TrainConfig,
@@ -33,6 +33,7 @@ from tableclean.learning.train import (
     load_object_patches,
     train,
 )
+from tableclean.learning.trajectory_loss import coverage_loss
 
 TABLE_RGB = (206, 184, 150)
 PX_PER_M = 240.0  # virtual camera, paper 1 eq. 3
@@ -436,6 +437,63 @@ def test_the_anchor_term_teaches_small_anchored_where_the_paths_lie(wipe_set: Pa
     assert taught.history[-1]["test_mae_m"] < taught.history[-1]["test_mae_mean_m"]
     with pytest.raises(LearningInputError, match="anchor_weight"):
         TrainConfig(anchor_weight=-1.0)
+
+
+def test_the_coverage_term_keeps_the_wipe_whole_where_the_demos_disagree_on_timing(tmp_path: Path) -> None:
+    """Every stain is demonstrated twice, the stroke once each way, which the image cannot
+    show: eq. 7's regression to the mean of the two draws a short stroke at the stain's
+    centre; the coverage term asks the plan to pass over every demonstrated point and keeps
+    the stroke's extent."""
+
+    def either_way(index: int) -> WipeDemo:
+        demo = wipe_demo(index // 2)
+        return dataclasses.replace(demo, trajectory=demo.trajectory[::-1].copy()) if index % 2 else demo
+
+    data = write_set(tmp_path / "either_way.h5", [either_way(i) for i in range(40)])
+
+    def test_plans(planner: object) -> tuple[float, float]:
+        assert isinstance(planner, GmmPlanner)
+        with DemoDataset(data, WipeDemo) as dataset:
+            demos = [dataset[int(i)] for i in dataset.split("test")]
+        plans = planner.plan_many(np.stack([d.virtual_image for d in demos])).trajectory
+        labels = np.stack([d.trajectory for d in demos])
+        covered = coverage_loss(
+            torch.from_numpy(labels), torch.from_numpy(np.asarray(plans, dtype=np.float64))
+        )
+        return float(np.median(path_length(plans) / path_length(labels))), float(covered.mean())
+
+    config = TrainConfig(epochs=30, batch_size=14, learning_rate=3e-3, seed=3, threads=1)
+    alone = train(config, data, tmp_path / "alone", progress=False)
+    covering = train(
+        dataclasses.replace(config, coverage_weight=1.0), data, tmp_path / "cover", progress=False
+    )
+    length_alone, coverage_alone = test_plans(alone.planner)
+    length_covering, coverage_covering = test_plans(covering.planner)
+    assert length_alone < 0.7  # the average of a stroke and its reverse is short
+    assert length_covering > 2.0 * length_alone
+    assert coverage_covering < 0.4 * coverage_alone
+    assert covering.history[-1]["test_mae_m"] < covering.history[-1]["test_mae_mean_m"]
+
+
+def test_the_coverage_term_applies_to_the_demos_of_its_tasks_only(wipe_set: Path, tmp_path: Path) -> None:
+    config = TrainConfig(epochs=2, batch_size=14, seed=3, threads=1)
+    plain = train(config, wipe_set, tmp_path / "plain", progress=False)
+    other_task = dataclasses.replace(config, coverage_weight=5.0, coverage_tasks=("wipe-lentils",))
+    unchanged = train(other_task, wipe_set, tmp_path / "lentils", progress=False)
+    changed = train(
+        dataclasses.replace(other_task, coverage_tasks=("wipe-marker",)), wipe_set, tmp_path / "m"
+    )
+    assert_same_weights(
+        weights(tmp_path / "plain" / "checkpoint.pt"), weights(tmp_path / "lentils" / "checkpoint.pt"), 0.0
+    )
+    assert unchanged.history[-1]["train_loss"] == plain.history[-1]["train_loss"]
+    assert changed.history[-1]["train_loss"] > plain.history[-1]["train_loss"]  # the term is in the loss
+    with pytest.raises(LearningInputError, match="coverage_weight"):
+        TrainConfig(coverage_weight=float("nan"))
+    with pytest.raises(LearningInputError, match="coverage_tasks"):
+        TrainConfig(coverage_tasks=("sweep",))
+    with pytest.raises(LearningInputError, match="coverage_tasks"):
+        TrainConfig(coverage_tasks=())
 
 
 def test_the_augmentation_shift_can_be_narrowed_or_turned_off() -> None:

@@ -1,4 +1,4 @@
-"""The paper-1 loss, eq. 7."""
+"""The paper-1 loss, eq. 7, and the coverage term beside it."""
 
 from __future__ import annotations
 
@@ -10,7 +10,13 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from tableclean.errors import LearningInputError
-from tableclean.learning import GAMMA_PAPER, GmmParameterisation, gaussian_mixture_regression, trajectory_loss
+from tableclean.learning import (
+    GAMMA_PAPER,
+    GmmParameterisation,
+    coverage_loss,
+    gaussian_mixture_regression,
+    trajectory_loss,
+)
 
 
 def random_batch(seed: int, b: int = 3, n: int = 7) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -127,3 +133,61 @@ def test_bad_input_raises_the_package_error() -> None:
         trajectory_loss(target, means, covs, gamma=-1.0)
     with pytest.raises(LearningInputError, match="floating"):
         trajectory_loss(target.long(), means, covs)
+
+
+def wipe_path(points: int = 200) -> torch.Tensor:
+    """Three back-and-forth strokes 12 cm long, 3 cm apart [m], as (1, points, 2)."""
+    t = torch.linspace(0.0, 1.0, points, dtype=torch.float64)
+    x = -0.3 + 0.03 * torch.floor(torch.clamp(3.0 * t, max=2.999))
+    y = 0.06 * torch.cos(3.0 * torch.pi * t)
+    return torch.stack([x, y], dim=1)[None]
+
+
+def test_coverage_is_the_mean_squared_distance_to_the_nearest_planned_point() -> None:
+    target, means, _ = random_batch(4, b=2, n=9)
+    means = means[:, :5]  # a plan may have another number of points than the demo
+    got = coverage_loss(target, means, scale=0.5).numpy()
+    d2 = ((target.numpy()[:, :, None, :] - means.numpy()[:, None, :, :]) ** 2).sum(-1)
+    np.testing.assert_allclose(got, d2.min(axis=2).mean(axis=1) / 0.25, rtol=1e-12)
+
+
+def test_coverage_ignores_timing_and_penalises_a_shrunk_wipe() -> None:
+    demo = wipe_path()
+    reversed_in_time = demo.flip(1)
+    longer = torch.cat([demo, demo[:, :50] + torch.tensor([0.0, 0.05], dtype=torch.float64)], dim=1)
+    centre = demo.mean(dim=1, keepdim=True)
+    shrunk = centre + 0.5 * (demo - centre)
+    assert float(coverage_loss(demo, reversed_in_time)) == pytest.approx(0.0, abs=1e-20)
+    assert float(coverage_loss(demo, longer)) == pytest.approx(0.0, abs=1e-20)
+    # Sample by sample the reversed wipe is far off; eq. 7 with unit covariances says so.
+    unit = torch.eye(2, dtype=torch.float64).expand(1, 200, 2, 2)
+    assert float(trajectory_loss(demo, reversed_in_time, 1e-4 * unit, gamma=0.0).total) > 1e3
+    # Half the wipe's size leaves its ends 1.5-3 cm from the plan: several (1 cm)^2 units.
+    assert float(coverage_loss(demo, shrunk)) > 1.0
+    assert float(coverage_loss(demo, shrunk)) > 10.0 * float(coverage_loss(demo, demo + 1e-3))
+
+
+def test_coverage_gradient_pulls_the_nearest_planned_points_out_to_the_demo() -> None:
+    demo = wipe_path()
+    centre = demo.mean(dim=1, keepdim=True)
+    shrunk = (centre + 0.5 * (demo - centre)).requires_grad_(True)
+    coverage_loss(demo, shrunk).backward()
+    assert shrunk.grad is not None and torch.isfinite(shrunk.grad).all()
+    step = shrunk.detach() - 1e-6 * shrunk.grad
+    assert float(coverage_loss(demo, step)) < float(coverage_loss(demo, shrunk.detach()))
+    outward = ((shrunk.detach() - centre) * -shrunk.grad).sum(-1)  # descent direction along the radius
+    assert float(outward.sum()) > 0.0
+
+
+def test_coverage_bad_input_raises_the_package_error() -> None:
+    target, means, _ = random_batch(5)
+    with pytest.raises(LearningInputError, match="shape"):
+        coverage_loss(target, means[:2])
+    with pytest.raises(LearningInputError, match="shape"):
+        coverage_loss(target, means[..., :1])
+    with pytest.raises(LearningInputError, match="finite"):
+        coverage_loss(target, means * float("nan"))
+    with pytest.raises(LearningInputError, match="scale"):
+        coverage_loss(target, means, scale=0.0)
+    with pytest.raises(LearningInputError, match="floating"):
+        coverage_loss(target.long(), means)
