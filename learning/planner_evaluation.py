@@ -198,6 +198,27 @@ def _batches(count: int, size: int) -> list[slice]:
     return [slice(start, min(start + size, count)) for start in range(0, count, size)]
 
 
+def uncovered(planned: ArrayLike, demonstrated: ArrayLike) -> FloatArray:
+    """Per-trajectory mean over the demonstrated points of the squared distance to the nearest
+    planned point [m^2], whatever the timing: the parts of the demo a plan leaves out
+    (:func:`~tableclean.learning.trajectory_loss.coverage_loss` times its scale squared).
+
+    A plan that passes over every demonstrated point scores 0 even if it takes longer; a
+    wipe drawn at half its demo's size leaves the stroke ends out.
+
+    Args:
+        planned: (M, N, 2) trajectories [m].
+        demonstrated: (M, K, 2) trajectories [m].
+
+    Returns:
+        (M,) mean squared distance [m^2].
+    """
+    a = _array("planned", planned, (None, None, 2))
+    b = _array("demonstrated", demonstrated, (a.shape[0], None, 2))
+    squared = ((b[:, :, None, :] - a[:, None, :, :]) ** 2).sum(axis=-1)  # (M, K, N)
+    return np.asarray(squared.min(axis=2).mean(axis=1))
+
+
 def evaluate_gmm(planner: GmmPlanner, images: ArrayLike, trajectories: ArrayLike) -> GmmEvaluation:
     """Plan every image with the GMM planner and measure it against the demonstrations.
 

@@ -482,6 +482,7 @@ def _evaluate_gmm(
         path_length,
         path_spread,
         plot_gmm_examples,
+        uncovered,
     )
 
     report: dict[str, object] = {"planner": "gmm", "arch": planner.config.arch}
@@ -499,6 +500,7 @@ def _evaluate_gmm(
         for name, measure in (("spread", path_spread), ("length", path_length)):
             ratio = measure(planned).sum() / measure(shown).sum()
             report[f"test_{task}_{name}_ratio"] = round(float(ratio), 3)
+        report[f"test_{task}_uncovered_cm"] = round(100 * float(np.sqrt(uncovered(planned, shown).mean())), 3)
     mean_path = np.abs(paths["test"] - paths["train"].mean(axis=0))
     report["mean_path_mae_cm"] = round(100 * float(mean_path.mean()), 3)
     report["mean_path_distance_cm"] = round(100 * float(np.linalg.norm(mean_path, axis=-1).mean()), 3)
@@ -598,6 +600,9 @@ def _evaluate_planner(args: argparse.Namespace) -> int:
         lengths = [(k.split("_")[1], v) for k, v in report.items() if k.endswith("_length_ratio")]
         shown = ", ".join(f"{task} {ratio:.2f}" for task, ratio in lengths)
         print(f"path length, planned / demonstrated (test): {shown}")
+        gaps = [(k.split("_")[1], v) for k, v in report.items() if k.endswith("_uncovered_cm")]
+        shown = ", ".join(f"{task} {gap:.2f} cm" for task, gap in gaps)
+        print(f"demonstrated points' RMS distance to the nearest planned point (test): {shown}")
     else:
         print("soft-argmax position errors (px) and accuracies (%, paper 2 eq. 5), as paper 2 Table I:")
         print(report["table_i"])

@@ -57,8 +57,16 @@ def test_gmm_evaluation_prints_paper1_mae_beside_the_baselines(
         assert report[f"test_{task}_spread_ratio"] == pytest.approx(ratio, abs=2e-3)
         ratio = path_length(planned[tasks == task]).sum() / path_length(demos[tasks == task]).sum()
         assert report[f"test_{task}_length_ratio"] == pytest.approx(ratio, abs=2e-3)
+        gaps = [
+            np.min(np.linalg.norm(d[:, None] - p[None], axis=2), axis=1)
+            for p, d in zip(planned, demos, strict=True)
+        ]
+        rms = 100 * np.sqrt(np.mean([np.mean(g**2) for g in np.array(gaps)[tasks == task]]))
+        assert report[f"test_{task}_uncovered_cm"] == pytest.approx(rms, abs=2e-3)
+        assert report[f"test_{task}_uncovered_cm"] > 0.0
     assert "path spread about its centre, planned / demonstrated (test): " in text
     assert "path length, planned / demonstrated (test): " in text
+    assert "demonstrated points' RMS distance to the nearest planned point (test): " in text
 
 
 def test_teacher_spread_is_a_few_centimetres(

@@ -17,6 +17,7 @@ from tableclean.learning import (
     gaussian_mixture_regression,
     trajectory_loss,
 )
+from tableclean.learning.planner_evaluation import uncovered
 
 
 def random_batch(seed: int, b: int = 3, n: int = 7) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -149,6 +150,8 @@ def test_coverage_is_the_mean_squared_distance_to_the_nearest_planned_point() ->
     got = coverage_loss(target, means, scale=0.5).numpy()
     d2 = ((target.numpy()[:, :, None, :] - means.numpy()[:, None, :, :]) ** 2).sum(-1)
     np.testing.assert_allclose(got, d2.min(axis=2).mean(axis=1) / 0.25, rtol=1e-12)
+    # evaluate-planner's measure of the same, in m^2
+    np.testing.assert_allclose(uncovered(means.numpy(), target.numpy()), 0.25 * got, rtol=1e-12)
 
 
 def test_coverage_ignores_timing_and_penalises_a_shrunk_wipe() -> None:
