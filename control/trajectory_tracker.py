@@ -410,11 +410,19 @@ class TrajectoryTracker:
         above = first + np.array([0.0, 0.0, cfg.approach_height])
         yaw0 = None if yaw is None else float(yaw[0])
         first_approach = self._approach(q0, q0, above, yaw0, step)
-        best = self._track_after(first_approach, first, above, xy, yaw, h, step, clip)
-        worst = float(best.position_errors[best.wipe].max())
+        best: TrackedTrajectory | None = None
+        failure: TrackingError | None = None
+        worst = math.inf
+        try:
+            best = self._track_after(first_approach, first, above, xy, yaw, h, step, clip)
+            worst = float(best.position_errors[best.wipe].max())
+        except TrackingError as exc:
+            if not self._retry_postures:
+                raise
+            failure = exc  # the QP failed from this posture: the seeded postures may not
         retries = 0
         for seed in self._retry_postures:
-            if worst <= cfg.retry_error:
+            if best is not None and worst <= cfg.retry_error:
                 break
             retries += 1
             try:  # a retry that fails leaves the first result as it is
@@ -428,6 +436,9 @@ class TrajectoryTracker:
             error = float(candidate.position_errors[candidate.wipe].max())
             if error < worst:
                 best, worst = candidate, error
+        if best is None:
+            assert failure is not None
+            raise failure
         return best._replace(retries=retries)
 
     def _approach(
@@ -530,7 +541,7 @@ class TrajectoryTracker:
                 )
                 self._set_force_band(float(T[2, 3]), z_lo, z_top, a_step)
                 try:
-                    self._solver.solve(True)
+                    self._solve_lifting_if_needed(float(T[2, 3]), z_lo, z_top, a_step)
                 except RuntimeError as exc:
                     raise TrackingError(
                         f"{robot.name}: the tracking QP failed at sample {k} ({exc}); the motion stops "
@@ -552,6 +563,26 @@ class TrajectoryTracker:
             ticks[k] = time.perf_counter() - tick_start
             q_prev2, q_prev = q_prev, q
         return out, ticks
+
+    def _solve_lifting_if_needed(self, z: float, z_lo: float, z_top: float, a_step: FloatArray) -> None:
+        """One QP step; if it is infeasible, once more with the band's upper bound dropped.
+
+        The joints' acceleration bounds can make a moving arm keep moving, and then the
+        band (the contact force's bounds) and the box can leave no common step. Lifting
+        the sponge only lowers the force, so the second try may let the tool rise above
+        the band for the step; its lower bound (the largest force) stays.
+
+        Raises:
+            RuntimeError: both tries were infeasible.
+        """
+        try:
+            self._solver.solve(True)
+            return
+        except RuntimeError:
+            if math.isinf(z_top):
+                raise
+        self._set_force_band(z, z_lo, math.inf, a_step)
+        self._solver.solve(True)
 
     def _set_force_band(self, z: float, z_lo: float, z_hi: float, a_step: FloatArray) -> None:
         """Rows J_z q' <= z_up - z + J_z q and -J_z q' <= -(z_down - z + J_z q) on placo's q.

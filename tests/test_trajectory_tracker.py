@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -108,6 +109,30 @@ def _idle_arm_clearance(robot: ICubArmModel, qs: np.ndarray, height: float) -> f
             if x0 - 0.06 <= x <= x1 + 0.06 and y0 - 0.06 <= y <= y1 + 0.06:
                 lowest = min(lowest, z - height)
     return lowest
+
+
+def test_a_step_the_force_band_makes_infeasible_lifts_the_sponge_instead_of_failing() -> None:
+    """A learned left-arm wipe at -0.09 m (2.4 s, from a planner that did not ship) on which
+    the tracking QP was infeasible at sample 72 from every approach posture: the joints'
+    acceleration bounds kept the arm moving, and the contact band left no common step. The
+    tracker now retries such a step with the band's upper bound dropped (the sponge may
+    rise; the force only falls), so the wipe is tracked, badly, and safely."""
+    recorded = np.load(Path(__file__).with_name("infeasible_band_wipe.npz"))
+    robot = ROBOTS["left"]
+    tracker = TrajectoryTracker(robot, SpongeContact(), CLOSED_LOOP_TRACKING)
+    height = float(recorded["table_height"])
+    result = tracker.track(
+        recorded["path"], height, duration=float(recorded["duration"]), q_start=recorded["q_start"]
+    )
+    assert result.retries == CLOSED_LOOP_TRACKING.retry_postures  # every posture missed by > 2 mm
+    forces = result.normal_forces[result.wipe]
+    # the band's lower bound held, to first order (its rows are linearised): 10.05 N of 10 N
+    assert forces.max() <= SpongeContact().force_max + 0.5
+    q = result.q
+    assert np.all(q >= robot.limits.lower) and np.all(q <= robot.limits.upper)
+    assert np.all(robot.joint_inequalities.violation(q) <= 1e-9)
+    step = np.abs(np.diff(q, axis=0)) / (robot.limits.velocity * result.dt)
+    assert step.max() <= 1.0 + 1e-6
 
 
 @pytest.mark.parametrize("arm", ["left", "right"])
