@@ -38,7 +38,15 @@ a fixed set of seeded postures inside the limits (``retry_postures`` of them,
 :data:`CLOSED_LOOP_TRACKING` in the closed loops), in turn, until one does not
 miss; the best is returned. Such an approach must keep the tool above the
 descent's start, so it cannot swing the tool through the table. Wipes that
-track the first time are never touched.
+track the first time are never touched; one whose QP fails from the first
+posture goes on to the seeded ones too.
+
+**An infeasible step.** The joints' acceleration bounds can keep a moving arm
+moving, and then the force band and the box can leave no common step (a learned
+left-arm wipe at -0.09 m did, at its 72nd sample). Such a step is solved once
+more with the band's upper bound dropped: the sponge may rise, which only lowers
+the force; the lower bound, the largest force, stays. A step infeasible even so
+raises :class:`~tableclean.errors.TrackingError`.
 """
 
 from __future__ import annotations
