@@ -215,8 +215,11 @@ def uncovered(planned: ArrayLike, demonstrated: ArrayLike) -> FloatArray:
     """
     a = _array("planned", planned, (None, None, 2))
     b = _array("demonstrated", demonstrated, (a.shape[0], None, 2))
-    squared = ((b[:, :, None, :] - a[:, None, :, :]) ** 2).sum(axis=-1)  # (M, K, N)
-    return np.asarray(squared.min(axis=2).mean(axis=1))
+    out = np.empty(len(a))
+    for part in _batches(len(a), 64):  # (64, K, N) distances at a time: bounded memory
+        squared = ((b[part, :, None, :] - a[part, None, :, :]) ** 2).sum(axis=-1)
+        out[part] = squared.min(axis=2).mean(axis=1)
+    return out
 
 
 def evaluate_gmm(planner: GmmPlanner, images: ArrayLike, trajectories: ArrayLike) -> GmmEvaluation:
