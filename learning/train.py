@@ -713,9 +713,10 @@ class _GmmTask(_Task):
         if network.anchor_map is not None and self.config.anchor_weight > 0.0:
             miss = network.anchor(images) - targets.mean(dim=1)  # (B, 2) [m]
             loss = loss + self.config.anchor_weight * (miss / ANCHOR_SCALE_M).square().sum(dim=1)
-        if self.config.coverage_weight > 0.0:
-            coverage = coverage_loss(targets, result.means)
-            loss = loss + self.config.coverage_weight * torch.where(covered, coverage, 0.0)
+        if self.config.coverage_weight > 0.0 and bool(covered.any()):
+            coverage = torch.zeros_like(loss)  # the term for the covered demos only: (B, 200, 200) is dear
+            coverage[covered] = coverage_loss(targets[covered], result.means[covered])
+            loss = loss + self.config.coverage_weight * coverage
         absolute = (result.means.detach() - targets).abs().mean(dim=(1, 2))
         return loss.sum(), [float(absolute.sum())]
 
