@@ -47,6 +47,10 @@ DDMP_OPTIONS = (
     " --learned-temperature"
 )
 GMM_OPTIONS = "--epochs 48 --lr-drop-epochs 8 --batch-size 50 --augment 21 --workers 2 --threads 1"
+#: The last round (gmm_small) adds a coverage term to eq. 7 for its marker wipes
+#: (``--coverage-weight``, ``learning.trajectory_loss.coverage_loss``): eq. 7 alone planned them at
+#: 0.47 of their demos' length. Chosen on fresh selection sets (README, "The coverage term").
+COVERAGE_OPTIONS = "--coverage-weight 0.1"
 #: ``tableclean generate`` options of the GMM's first round. Its teacher has a habit: it always
 #: starts a wipe at the same end and steps to the same side. The default teacher picks both at
 #: random, and the GMR path, a conditional mean, averages the four orders into a short stroke at the
@@ -100,17 +104,23 @@ def gmm_rounds(dagger_rounds: int) -> dict[str, str]:
     return rounds
 
 
+def gmm_train_options(name: str, options: str) -> str:
+    """The ``tableclean train`` options of GMM round ``name``: ``options``, and for gmm_small the
+    coverage term."""
+    return f"{options} {COVERAGE_OPTIONS}" if name == "gmm_small" else options
+
+
 #: name -> (planner, task, demos, train options, generate options), in training order.
 FULL = {
     **{
-        name: ("gmm", "wipe", 659, GMM_OPTIONS, extra)
+        name: ("gmm", "wipe", 659, gmm_train_options(name, GMM_OPTIONS), extra)
         for name, extra in gmm_rounds(GMM_DAGGER_ROUNDS).items()
     },
     "ddmp": ("ddmp", "sweep", 50, f"{DDMP_OPTIONS} --threads 1", ""),
 }
 QUICK = {
     **{
-        name: ("gmm", "wipe", 16, "--epochs 1 --batch-size 8 --threads 1", extra)
+        name: ("gmm", "wipe", 16, gmm_train_options(name, "--epochs 1 --batch-size 8 --threads 1"), extra)
         for name, extra in gmm_rounds(QUICK_DAGGER_ROUNDS).items()
     },
     "ddmp": ("ddmp", "sweep", 6, "--stage-epochs 1 1 1 --stage-batches 2 100 100 --threads 1", ""),

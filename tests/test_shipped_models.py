@@ -9,7 +9,8 @@ and after round 0 the lentil teacher always drags to the end (``--lentil-shortfa
 round 2 on a round trains on its set and the earlier rounds' from round 1, merged (DAgger's
 aggregation). gmm_small's marker teacher points the stroke axis to +x (``--fixed-axis-sign``)
 and wipes with the fewest strokes that cover the stain (``--extra-strokes 0``), so it takes only
-the lentil demos of rounds 1 and 2.
+the lentil demos of rounds 1 and 2; it is trained with a coverage term beside eq. 7 for the marker
+wipes (``--coverage-weight 0.1``).
 """
 
 from __future__ import annotations
@@ -88,6 +89,12 @@ def test_shipped_models_are_small_and_carry_their_settings() -> None:
             assert settings["teacher"]["lentil_strokes"] == 1  # and a lentil habit: one stroke
             assert settings["table_only"]  # images as `clean` shows them to the planner
         assert gmm["train_config"]["lr_drop_epochs"] > 0
+        # gmm_small adds the coverage term to eq. 7 for its marker wipes; the rounds before it do not
+        coverage = gmm["train_config"].get("coverage_weight", 0.0)
+        assert coverage == (0.1 if name == "gmm_small" else 0.0), (name, coverage)
+        if name == "gmm_small":
+            assert gmm["train_config"]["coverage_tasks"] == ["wipe-marker"]
+            assert gmm["train_command"].endswith("--coverage-weight 0.1")
     assert _record("gmm_small_round0")["validation"]["generate_options"] == TEACHER_OPTIONS
     assert "lentil_shortfall" not in _record("gmm_small_round0")["dataset"]["settings"]["teacher"]
     # the DAgger rounds: a round's follow-ups start from 1 to 4 passes of the round before it
