@@ -18,7 +18,7 @@ import numpy as np
 import placo
 from numpy.typing import ArrayLike, NDArray
 
-from tableclean.control.placo_constraints import add_joint_inequalities
+from tableclean.control.placo_constraints import TableClearanceRows, add_joint_inequalities
 from tableclean.errors import PlacementError, TableCleanError
 from tableclean.robots.robot_model import RobotModel
 from tableclean.robots.urdf_editor import axis_angle_matrix
@@ -27,6 +27,9 @@ FloatArray = NDArray[np.float64]
 
 #: Palm-down (sponge) or bristles-down (brush): tool z along -z of the root frame.
 TOOL_DOWN = np.array([0.0, 0.0, -1.0])
+#: With ``table_height``, a clearance frame inside the region the table clearance check guards
+#: moves this far out per IK step [m].
+PLACEMENT_CLEARANCE_RISE = 0.005
 
 
 @dataclass(frozen=True)
@@ -134,6 +137,7 @@ class ToolPlacer:
         self._posture.configure("posture", "soft", self.config.posture_weight)
         self._solver.add_regularization_task(self.config.regularization)
         add_joint_inequalities(self._solver, robot, self._placo)
+        self._clearance = TableClearanceRows.add_to(self._solver, robot, self._placo)
 
     def place(
         self,
@@ -143,6 +147,7 @@ class ToolPlacer:
         yaw: float | None = None,
         q_start: ArrayLike | None = None,
         require_convergence: bool = False,
+        table_height: float | None = None,
     ) -> PlacementResult:
         """Move the tool frame to ``position`` with its z axis along ``tool_axis``.
 
@@ -155,6 +160,11 @@ class ToolPlacer:
                 clipped into the limits (the iCub's all-zero posture is not inside).
             require_convergence: raise :class:`PlacementError` instead of returning
                 an unconverged result.
+            table_height: if given, the table top's z [m]: the robot's clearance frames
+                (the iCub's idle arm) are kept out of the region the table clearance check
+                guards (:class:`~tableclean.control.placo_constraints.TableClearanceRows`,
+                moving out :data:`PLACEMENT_CLEARANCE_RISE` a step); a step those rows make
+                infeasible is solved without them.
 
         Returns:
             The final configuration and its errors; the best iterate if not converged.
@@ -173,8 +183,12 @@ class ToolPlacer:
                 raise TableCleanError(f"yaw must be a finite angle [rad]; got {yaw}")
             R_fixed = yaw_rotation(yaw)
             axis = R_fixed[:, 2]
+        if table_height is not None and not math.isfinite(table_height):
+            raise TableCleanError(f"table_height must be a finite height [m]; got {table_height}")
         q0 = robot.neutral() if q_start is None else robot.clip_to_limits(q_start)
         robot.set_placo_q(self._placo, q0)
+        if self._clearance is not None:
+            self._clearance.release()
         self._position.target_world = target
         self._posture.set_joints(dict(zip(robot.joint_names, map(float, q0), strict=True)))
 
@@ -190,7 +204,15 @@ class ToolPlacer:
             iterations += 1
             T = self._placo.get_T_world_frame(robot.tool_frame)
             self._orientation.R_world_frame = tilt_target(T[:3, :3], axis) if R_fixed is None else R_fixed
-            self._solver.solve(True)
+            if self._clearance is not None and table_height is not None:
+                self._clearance.update(table_height, rise=PLACEMENT_CLEARANCE_RISE)
+            try:
+                self._solver.solve(True)
+            except RuntimeError:
+                if self._clearance is None or not self._clearance.active:
+                    raise
+                self._clearance.release()
+                self._solver.solve(True)
             self._placo.update_kinematics()
             pe, oe, T = errors()
             if pe + oe < best_pe + best_oe:

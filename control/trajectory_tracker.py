@@ -11,7 +11,8 @@ or more steps of placo's ``KinematicsSolver`` (a QP on the joint step dq):
   placo's per-step velocity limits, a box on the whole step of the sample that
   keeps |qd| <= v_max and |qdd| <= a_max at the commanded rate and never moves
   a joint faster than it can brake before its limit, the robot's joint
-  inequalities (iCub shoulder cables), and the contact-force bound.
+  inequalities (iCub shoulder cables), the contact-force bound, and the table
+  clearance of the robot's clearance frames (the iCub's idle arm).
 
 **Contact-force bound.** The sponge is a spring of stiffness k_s [N/m], so the
 normal force is f_n = k_s (h_t - z_tool) with h_t the table height (the sponge
@@ -21,6 +22,17 @@ z(q + dq) ~ z(q) + J_z dq it is two linear rows on the QP's step, rebuilt at
 every step. While the tool descends onto the table only the lower row (never
 press harder than f_max) is on; a bound the tool is already beyond only keeps it
 from moving farther out, so the band is entered without an infeasible QP.
+
+**Table clearance.** The torso bends and turns to bring the hand to the table, and
+the idle arm, locked, rides along: at the highest table, right-arm wipes near the
+table's near right corner brought the raised left forearm to 2.8 cm above the table
+and, in another, its sponge to 0.7 cm. A hard row per clearance frame
+(:class:`~tableclean.control.placo_constraints.TableClearanceRows`, rebuilt once per
+sample with the force band's braking rule) keeps each one out of the region the
+clearance check guards, and the approach's placement does the same. Frames away
+from that region get no row, so wipes that never bring the idle arm near it are
+tracked as before. A step the rows leave infeasible is solved without them, and the
+clearance check has the last word.
 
 The motion starts at the current configuration: a minimum-jerk joint motion to
 a point ``approach_height`` above the first sample, a straight descent, then the
@@ -39,7 +51,7 @@ a fixed set of seeded postures inside the limits (``retry_postures`` of them,
 miss; the best is returned. Such an approach must keep the tool above the
 descent's start, so it cannot swing the tool through the table. Wipes that
 track the first time are never touched; one whose QP fails from the first
-posture goes on to the seeded ones too.
+posture, or that the safety checks refuse, goes on to the seeded ones too.
 
 **An infeasible step.** The joints' acceleration bounds can keep a moving arm
 moving, and then the force band and the box can leave no common step (a learned
@@ -62,7 +74,14 @@ import placo
 from numpy.typing import ArrayLike, NDArray
 
 from tableclean.control.command_safety import SafetyReport, check_joint_trajectory, check_table_clearance
-from tableclean.control.placo_constraints import add_joint_inequalities, placo_joint_columns, to_placo_rows
+from tableclean.control.placo_constraints import (
+    TableClearanceRows,
+    add_joint_inequalities,
+    braking_step,
+    braking_step_scalar,
+    placo_joint_columns,
+    to_placo_rows,
+)
 from tableclean.control.tool_placement import (
     TOOL_DOWN,
     PlacementConfig,
@@ -236,30 +255,6 @@ def minimum_jerk(q_from: FloatArray, q_to: FloatArray, robot: RobotModel, dt: fl
     return np.asarray(q_from + s * (q_to - q_from), dtype=float)
 
 
-def braking_step(distance: FloatArray, a_step: FloatArray) -> FloatArray:
-    """Largest step [rad] toward a limit ``distance`` away from which the joint can still stop.
-
-    Steps may shrink by at most A = a_max dt^2 per sample, so from a step s the
-    joint covers s + (s - A) + (s - 2A) + ... <= f(s) = s^2 / (2 A) + s before it
-    stops. The bound is the root of f(s) = distance. It is recursively feasible:
-    f(s - A) = f(s) - s - A / 2, so a step that kept the joint able to stop
-    leaves a decelerated next step that still does.
-
-    Args:
-        distance: (n,) distance to the limit [rad], >= 0.
-        a_step: (n,) A = a_max dt^2 [rad].
-    """
-    d = np.maximum(distance, 0.0)
-    return np.asarray(a_step * (np.sqrt(1.0 + 2.0 * d / a_step) - 1.0), dtype=float)
-
-
-def _braking_scalar(distance: float, a_step: float) -> float:
-    """:func:`braking_step` for one float, without numpy's per-call overhead."""
-    if distance == math.inf:
-        return math.inf
-    return a_step * (math.sqrt(1.0 + 2.0 * max(distance, 0.0) / a_step) - 1.0)
-
-
 def seeded_postures(robot: RobotModel, count: int, seed: int = 0) -> tuple[FloatArray, ...]:
     """``count`` fixed postures for :class:`TrajectoryTracker`'s retries: uniform in the
     middle 70 % of every joint's range, drawn with ``seed``, keeping those that meet the
@@ -322,6 +317,7 @@ class TrajectoryTracker:
         self._force_rows = np.zeros((2, len(self._placo.state.q)))
         self._force = solver.add_joint_space_half_spaces_constraint(self._force_rows, np.zeros(2))
         self._force.configure("contact_force_band", "hard", 1.0)
+        self._clearance = TableClearanceRows.add_to(solver, robot, self._placo)
         self._solver = solver
         self._retry_postures = seeded_postures(robot, cfg.retry_postures)
 
@@ -417,24 +413,24 @@ class TrajectoryTracker:
         first = np.array([xy[0, 0], xy[0, 1], z_contact])
         above = first + np.array([0.0, 0.0, cfg.approach_height])
         yaw0 = None if yaw is None else float(yaw[0])
-        first_approach = self._approach(q0, q0, above, yaw0, step)
+        first_approach = self._approach(q0, q0, above, yaw0, step, h)
         best: TrackedTrajectory | None = None
-        failure: TrackingError | None = None
+        failure: TrackingError | UnsafeCommandError | None = None
         worst = math.inf
         try:
             best = self._track_after(first_approach, first, above, xy, yaw, h, step, clip)
             worst = float(best.position_errors[best.wipe].max())
-        except TrackingError as exc:
+        except (TrackingError, UnsafeCommandError) as exc:
             if not self._retry_postures:
                 raise
-            failure = exc  # the QP failed from this posture: the seeded postures may not
+            failure = exc  # the QP failed or the check refused: the seeded postures may not
         retries = 0
         for seed in self._retry_postures:
             if best is not None and worst <= cfg.retry_error:
                 break
             retries += 1
             try:  # a retry that fails leaves the first result as it is
-                approach = self._approach(q0, seed, above, yaw0, step)
+                approach = self._approach(q0, seed, above, yaw0, step, h)
                 lowest = min(robot.tool_pose(q)[2, 3] for q in approach)
                 if lowest < above[2] - 1e-3:  # it would swing the tool down toward the table
                     continue
@@ -450,11 +446,17 @@ class TrajectoryTracker:
         return best._replace(retries=retries)
 
     def _approach(
-        self, q0: FloatArray, placement_start: FloatArray, above: FloatArray, yaw: float | None, step: float
+        self,
+        q0: FloatArray,
+        placement_start: FloatArray,
+        above: FloatArray,
+        yaw: float | None,
+        step: float,
+        table_height: float,
     ) -> FloatArray:
         """The minimum-jerk joint motion from ``q0`` to the tool at ``above``, placed by
-        IK started from ``placement_start``."""
-        q_above = self._placer.place(above, yaw=yaw, q_start=placement_start).q
+        IK started from ``placement_start`` with the clearance frames kept off the table."""
+        q_above = self._placer.place(above, yaw=yaw, q_start=placement_start, table_height=table_height).q
         return minimum_jerk(q0, np.clip(q_above, self._lo, self._hi), self.robot, step)
 
     def _track_after(
@@ -538,6 +540,8 @@ class TrajectoryTracker:
                 self._inequalities.b = np.minimum(
                     rows.b, r_prev + braking_step(rows.b - r_prev, row_capacity)
                 )
+            if self._clearance is not None:
+                self._clearance.update(table_height, a_step)
             self._position.target_world = target
             tx, ty, tz = float(target[0]), float(target[1]), float(target[2])
             z_top = z_hi if k >= n_descent else math.inf
@@ -580,16 +584,31 @@ class TrajectoryTracker:
         the sponge only lowers the force, so the second try may let the tool rise above
         the band for the step; its lower bound (the largest force) stays.
 
+        If that is infeasible too while clearance rows are on, the step is solved once
+        more without them (the clearance check after the motion has the last word).
+
         Raises:
-            RuntimeError: both tries were infeasible.
+            RuntimeError: every try was infeasible.
         """
         try:
             self._solver.solve(True)
             return
         except RuntimeError:
-            if math.isinf(z_top):
+            relaxable = self._clearance is not None and self._clearance.active
+            if math.isinf(z_top) and not relaxable:
                 raise
-        self._set_force_band(z, z_lo, math.inf, a_step)
+        if not math.isinf(z_top):
+            self._set_force_band(z, z_lo, math.inf, a_step)
+            try:
+                self._solver.solve(True)
+                return
+            except RuntimeError:
+                if not relaxable:
+                    raise
+        # the clearance rows can leave no step either: the step is solved without them,
+        # and the clearance check after the motion refuses it if a frame came too low
+        assert self._clearance is not None
+        self._clearance.release()
         self._solver.solve(True)
 
     def _set_force_band(self, z: float, z_lo: float, z_hi: float, a_step: FloatArray) -> None:
@@ -608,8 +627,8 @@ class TrajectoryTracker:
         self._force_rows[1, self._columns] = -J_z
         self._force.A = self._force_rows
         # an inactive upper bound (z_hi = inf) is a row 1 m away, so the problem keeps its shape
-        up = min(z + _braking_scalar(z_hi - z, capacity), z + 1.0)
-        down = z - _braking_scalar(z - z_lo, capacity)
+        up = min(z + braking_step_scalar(z_hi - z, capacity), z + 1.0)
+        down = z - braking_step_scalar(z - z_lo, capacity)
         z_up, z_down = max(min(z_hi, up), z), min(max(z_lo, down), z)
         self._force.b = np.array([z_up - z + Jq, z - z_down - Jq])
 

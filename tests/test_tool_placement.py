@@ -2,17 +2,41 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from tableclean.control import PlacementConfig, ToolPlacer, place_tool, tilt_target
-from tableclean.errors import PlacementError, TableCleanError
+from tableclean.control.command_safety import TABLE_CLEARANCE, check_table_clearance
+from tableclean.errors import PlacementError, TableCleanError, UnsafeCommandError
 from tableclean.robots import ICubArmModel, KukaLwrModel
 from tableclean.robots.urdf_editor import rpy_to_matrix
 
 PAPER_HEIGHTS = (-0.05, -0.10, -0.15)
+
+
+def test_a_placement_given_the_table_height_keeps_the_idle_arm_off_the_table() -> None:
+    """The approach placement of a right-arm wipe at h_t = -0.01 m, near the table's near edge,
+    from a leaning start posture (demo 425 of round 1's set): placed freely, the torso's roll
+    brings the idle left forearm 0.2 cm above the table, over it. Given the table height, the
+    placement's clearance rows keep every idle-arm frame out, and the tool still gets there."""
+    recorded = np.load(Path(__file__).with_name("idle_arm_clearance_placement.npz"))
+    robot = ICubArmModel("right")
+    placer = ToolPlacer(robot, PlacementConfig(max_iterations=100))
+    position, height = recorded["position"], float(recorded["table_height"])
+    free = placer.place(position, q_start=recorded["q_start"])
+    with pytest.raises(UnsafeCommandError, match="l_forearm"):
+        check_table_clearance(robot, free.q[None], height)
+    kept = placer.place(position, q_start=recorded["q_start"], table_height=height)
+    assert kept.converged and free.converged
+    assert check_table_clearance(robot, kept.q[None], height) >= TABLE_CLEARANCE
+    # the rows are off again without the height: the same posture as the first placement
+    np.testing.assert_array_equal(placer.place(position, q_start=recorded["q_start"]).q, free.q)
+    with pytest.raises(TableCleanError, match="table_height"):
+        placer.place(position, table_height=float("nan"))
 
 
 @pytest.mark.parametrize("arm", ["right", "left"])

@@ -6,15 +6,28 @@ import warnings
 from pathlib import Path
 
 import numpy as np
+import placo
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from tableclean.cleaning_pipeline import random_table_scene
 from tableclean.control import SpongeContact, TrackerConfig, TrajectoryTracker
-from tableclean.control.command_safety import TABLE_CLEARANCE
+from tableclean.control.command_safety import TABLE_CLEARANCE, TABLE_FOOTPRINT_MARGIN
+from tableclean.control.placo_constraints import (
+    CLEARANCE_QP_MARGIN,
+    TableClearanceRows,
+    clearance_bodies,
+    placo_joint_columns,
+)
 from tableclean.control.trajectory_tracker import CLOSED_LOOP_TRACKING
-from tableclean.errors import OutOfReachError, TableCleanError, TrajectoryInputError, UnsafeCommandError
+from tableclean.errors import (
+    OutOfReachError,
+    TableCleanError,
+    TrackingError,
+    TrajectoryInputError,
+    UnsafeCommandError,
+)
 from tableclean.robots import ICubArmModel, KukaLwrModel
 from tableclean.robots.icub import ICUB_TABLE_X, ICUB_TABLE_Y, NEUTRAL_ARM, arm_joint_names
 from tableclean.sim.wipe_teacher import TeacherConfig, lentil_drag, marker_wipe
@@ -137,14 +150,16 @@ def test_a_step_the_force_band_makes_infeasible_lifts_the_sponge_instead_of_fail
 
 @pytest.mark.parametrize("arm", ["left", "right"])
 def test_the_idle_arm_stays_clear_of_the_table_while_the_other_one_wipes(arm: str) -> None:
-    """The torso bends and turns the idle arm along: raised (IDLE_ARM), it keeps above the table,
-    and the tracker refuses a model whose idle arm hangs (the neutral posture) through it."""
+    """The torso bends and turns the idle arm along: raised (IDLE_ARM), it keeps above the table.
+    With the idle arm hanging (the neutral posture), the motion of the raised arm's model takes
+    it through the table on the lower tables; the hanging model's own tracker then keeps it 5 cm
+    above the table (its clearance rows) or refuses the motion, and never returns one lower."""
     robot = ICubArmModel(arm)
     idle_arm = "right" if arm == "left" else "left"
     neutral = dict(zip(arm_joint_names(idle_arm)[3:], map(float, NEUTRAL_ARM), strict=True))
     hanging = ICubArmModel(arm, locked=neutral)
     hanging_tracker = TrajectoryTracker(hanging)
-    lowest, refused = np.inf, 0
+    lowest, through = np.inf, 0
     for k, height in enumerate((-0.01, -0.05, -0.10, -0.15)):
         scene = random_table_scene(7000 + k, "lentils" if k % 2 else "marker", arm, height)
         teacher = marker_wipe if scene.strokes else lentil_drag
@@ -155,11 +170,108 @@ def test_the_idle_arm_stays_clear_of_the_table_while_the_other_one_wipes(arm: st
         lowest = min(lowest, clearance)
         # the same joint motion with the idle arm hanging (the free joints do not see it)
         if _idle_arm_clearance(hanging, tracked.q, height) < TABLE_CLEARANCE:
-            with pytest.raises(UnsafeCommandError, match="above the table"):
-                hanging_tracker.track(demo.points, height, duration=demo.duration)
-            refused += 1
+            through += 1
+            try:
+                kept = hanging_tracker.track(demo.points, height, duration=demo.duration)
+            except (UnsafeCommandError, TrackingError):
+                continue
+            assert _idle_arm_clearance(hanging, kept.q, height) >= TABLE_CLEARANCE
     assert lowest > 0.10
-    assert refused >= 2  # the hanging arm went through the table on the lower tables
+    assert through >= 2  # the hanging arm went through the table on the lower tables
+
+
+def test_a_wipe_near_the_near_right_corner_keeps_the_idle_arm_above_the_table() -> None:
+    """A teacher's right-arm wipe at h_t = -0.01 m near the table's near right corner (demo 79 of
+    a DAgger round's set, its start posture leaning), which the tracker refused before its QP
+    kept the clearance frames up: the torso rolled 17 deg and brought the raised left forearm
+    2.8 cm above the table. The rows keep every idle-arm frame above the check's 5 cm, and the
+    sponge still tracks the path."""
+    recorded = np.load(Path(__file__).with_name("idle_arm_clearance_wipe.npz"))
+    robot = ICubArmModel("right")
+    height = float(recorded["table_height"])
+    result = TRACKERS["right"].track(
+        recorded["path"], height, dt=float(recorded["dt"]), q_start=recorded["q_start"]
+    )
+    clearance = _idle_arm_clearance(robot, result.q, height)
+    assert clearance >= TABLE_CLEARANCE
+    assert result.safety.min_table_clearance == pytest.approx(clearance, abs=1e-9)
+    errors = result.position_errors[result.wipe]
+    # the torso may roll less, so the sponge falls behind for a moment: 3.1 mm at most
+    assert np.median(errors) < 1e-3 and errors.max() < 4e-3
+    forces = result.normal_forces[result.wipe]
+    assert forces.min() >= SpongeContact().force_min and forces.max() <= SpongeContact().force_max
+
+
+def test_clearance_bodies_give_the_frames_heights_and_jacobians() -> None:
+    """The clearance rows use one Jacobian per moving body: each idle-arm frame's position and
+    z row (J_z + r_y J_wx - r_x J_wy) equal placo's own for that frame, at random postures."""
+    robot = ROBOTS["left"]
+    placo_robot = robot.make_placo_robot()
+    bodies = clearance_bodies(robot, placo_robot)
+    assert sorted(i for body in bodies for i in body.indices) == list(range(len(robot.clearance_frames)))
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        lo, hi = robot.limits.lower, robot.limits.upper
+        robot.set_placo_q(placo_robot, lo + rng.uniform(0.2, 0.8, robot.nq) * (hi - lo))
+        for body in bodies:
+            T = placo_robot.get_T_world_frame(body.frame)
+            J = placo_robot.frame_jacobian(body.frame, "local_world_aligned")[:, 6:]
+            points = body.offsets @ T[:3, :3].T + T[:3, 3]
+            r = points - T[:3, 3]
+            J_z = J[2] + r[:, 1:2] * J[3] - r[:, 0:1] * J[4]
+            for k, i in enumerate(body.indices):
+                frame = robot.clearance_frames[i]
+                np.testing.assert_allclose(
+                    points[k], robot.frame_pose(robot.placo_q(placo_robot), frame)[:3, 3], atol=1e-12
+                )
+                exact = placo_robot.frame_jacobian(frame, "local_world_aligned")[2, 6:]
+                np.testing.assert_allclose(J_z[k], exact, atol=1e-12)
+    assert clearance_bodies(ROBOTS["kuka"], ROBOTS["kuka"].make_placo_robot()) == ()
+
+
+def test_clearance_rows_are_the_frames_height_gradient_with_the_braking_rule() -> None:
+    """Over the footprint, a frame's row is minus the gradient of its height (finite differences of
+    the model's forward kinematics) and leaves it d - d_down of room this step: down to the margin
+    in a placement, no farther than it can brake in a tracker; far above, it has no row."""
+    robot = ROBOTS["right"]
+    placo_robot = robot.make_placo_robot()
+    solver = placo.KinematicsSolver(placo_robot)
+    rows = TableClearanceRows.add_to(solver, robot, placo_robot)
+    assert rows is not None and TableClearanceRows.add_to(solver, ROBOTS["kuka"], placo_robot) is None
+    q = robot.neutral()
+    robot.set_placo_q(placo_robot, q)
+    positions = robot.frame_positions(q[None], robot.clearance_frames)[0]
+    m = TABLE_FOOTPRINT_MARGIN
+    (x0, x1), (y0, y1) = ICUB_TABLE_X, ICUB_TABLE_Y
+    over = [i for i, (x, y, _) in enumerate(positions) if x0 - m <= x <= x1 + m and y0 - m <= y <= y1 + m]
+    assert over, "some idle-arm frame is over the table's widened footprint at the neutral posture"
+    i = min(over, key=lambda k: positions[k, 2])
+    d = 0.03  # 3 cm above the clearance height, inside the rows' activation
+    height = float(positions[i, 2]) - TABLE_CLEARANCE - d
+    assert not rows.update(height - 1.0) and not rows.active  # a table 1 m lower: no row
+    assert rows.update(height)
+    columns = placo_joint_columns(robot, placo_robot)
+    A, b = rows.A, rows.b
+    eps = 1e-6
+    gradient = np.array(
+        [
+            (
+                robot.frame_positions((q + eps * e)[None], [robot.clearance_frames[i]])[0, 0, 2]
+                - robot.frame_positions((q - eps * e)[None], [robot.clearance_frames[i]])[0, 0, 2]
+            )
+            / (2 * eps)
+            for e in np.eye(robot.nq)
+        ]
+    )
+    np.testing.assert_allclose(-A[i, columns], gradient, atol=1e-6)
+    room = b[i] - A[i] @ placo_robot.state.q
+    assert room == pytest.approx(d - CLEARANCE_QP_MARGIN, abs=1e-9)  # a placement: down to the margin
+    a_step = robot.limits.acceleration * 0.02**2
+    rows.update(height, a_step)
+    braked = rows.b[i] - rows.A[i] @ placo_robot.state.q
+    assert 0.0 < braked < d - CLEARANCE_QP_MARGIN  # a tracker: only what it can still brake from
+    rows.release()
+    assert not rows.active and np.all(rows.A == 0.0) and np.all(rows.b == 1.0)
 
 
 def test_first_sample_is_the_current_configuration_and_motion_starts_at_rest() -> None:
