@@ -77,7 +77,10 @@ NEUTRAL_ARM = np.array([-40.0, 30.0, 0.0, 60.0, 0.0, 0.0, 0.0]) * _DEG
 #: table top at the table's side edge, through the table. Raised, the idle arm's elbow,
 #: forearm, wrist and hand frames stayed at least 15 cm above the table wherever they came
 #: within 6 cm of it, over 32 scripted left-arm wipes at the four table heights, and 12 cm
-#: or more over the wipes of both arms that ``tests/test_trajectory_tracker.py`` tracks.
+#: or more over the wipes of both arms that ``tests/test_trajectory_tracker.py`` tracks. Not
+#: always: at the highest table, right-arm wipes near the table's near right corner rolled the
+#: torso enough to bring the left forearm to 2.8 cm above it, so the tracker keeps these frames
+#: clear with QP rows (``control.placo_constraints.TableClearanceRows``).
 IDLE_ARM = np.array([-40.0, 70.0, 0.0, 60.0, 0.0, 0.0, 0.0]) * _DEG
 
 #: Frames of the idle arm (after its ``r_`` or ``l_`` prefix) that an arm model asks the
