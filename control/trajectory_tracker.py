@@ -66,6 +66,7 @@ from __future__ import annotations
 import math
 import time
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Literal, NamedTuple
 
@@ -590,26 +591,26 @@ class TrajectoryTracker:
         Raises:
             RuntimeError: every try was infeasible.
         """
+        relaxations: list[Callable[[], None]] = []
+        if not math.isinf(z_top):
+            relaxations.append(lambda: self._set_force_band(z, z_lo, math.inf, a_step))
+        if self._clearance is not None and self._clearance.active:
+            # the clearance check after the motion refuses it if a frame then came too low
+            relaxations.append(self._clearance.release)
         try:
             self._solver.solve(True)
             return
         except RuntimeError:
-            relaxable = self._clearance is not None and self._clearance.active
-            if math.isinf(z_top) and not relaxable:
+            if not relaxations:
                 raise
-        if not math.isinf(z_top):
-            self._set_force_band(z, z_lo, math.inf, a_step)
+        for k, relax in enumerate(relaxations):  # each try keeps the relaxations before it
+            relax()
             try:
                 self._solver.solve(True)
                 return
             except RuntimeError:
-                if not relaxable:
+                if k == len(relaxations) - 1:
                     raise
-        # the clearance rows can leave no step either: the step is solved without them,
-        # and the clearance check after the motion refuses it if a frame came too low
-        assert self._clearance is not None
-        self._clearance.release()
-        self._solver.solve(True)
 
     def _set_force_band(self, z: float, z_lo: float, z_hi: float, a_step: FloatArray) -> None:
         """Rows J_z q' <= z_up - z + J_z q and -J_z q' <= -(z_down - z + J_z q) on placo's q.
