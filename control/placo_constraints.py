@@ -124,6 +124,11 @@ def clearance_bodies(robot: RobotModel, placo_robot: placo.RobotWrapper) -> tupl
     return tuple(bodies)
 
 
+#: The frames of one body near the guarded region: (body, its joint frame's pose, the body's
+#: points in the world, and per such frame (index in the body, axis of d, its sign, d)).
+_NearFrames = tuple[ClearanceBody, FloatArray, list[list[float]], list[tuple[int, int, float, float]]]
+
+
 class TableClearanceRows:
     """Hard rows that keep a robot's clearance frames out of the region the table clearance
     check (:func:`~tableclean.control.command_safety.check_table_clearance`) guards: the
@@ -190,32 +195,8 @@ class TableClearanceRows:
         Returns:
             whether any row is on (:attr:`active`).
         """
-        z_clear = table_height + TABLE_CLEARANCE
-        (lo_x, lo_y), (hi_x, hi_y) = self._lo.tolist(), self._hi.tolist()
-        margin, reach = CLEARANCE_QP_MARGIN, CLEARANCE_ACTIVATION
-        # which frames get a row, in plain floats (a handful of points: numpy's per-call
-        # overhead would cost more than the arithmetic): (frame, axis of d, its sign, d)
-        found: list[
-            tuple[ClearanceBody, FloatArray, list[list[float]], list[tuple[int, int, float, float]]]
-        ] = []
-        for body in self._bodies:
-            T = self._placo.get_T_world_frame(body.frame)
-            points = (body.offsets @ T[:3, :3].T + T[:3, 3]).tolist()  # (k, 3) in the world
-            near = []
-            for j, (x, y, z) in enumerate(points):
-                height = z - z_clear
-                beyond_x, beyond_y = max(lo_x - x, x - hi_x), max(lo_y - y, y - hi_y)
-                outside = max(beyond_x, beyond_y)
-                low = height < margin
-                if outside <= 0.0 or (not low and outside < CLEARANCE_EDGE_BAND):
-                    if height < margin + reach:
-                        near.append((j, 2, 1.0, height))
-                elif low and outside < reach:
-                    axis = 0 if beyond_x >= beyond_y else 1
-                    toward_lo = (x < lo_x) if axis == 0 else (y < lo_y)
-                    near.append((j, axis, -1.0 if toward_lo else 1.0, outside))
-            if near:
-                found.append((body, T, points, near))
+        found = self._frames_near(table_height + TABLE_CLEARANCE)
+        margin = CLEARANCE_QP_MARGIN
         if not found:
             if self.active:
                 self.release()
@@ -251,6 +232,40 @@ class TableClearanceRows:
         self._constraint.b = b
         self.active = True
         return True
+
+    def inside(self, table_height: float) -> bool:
+        """Whether a clearance frame is inside the guarded region at the placo robot's
+        configuration now, for the table top at ``table_height`` [m]: over the widened
+        footprint and lower than the clearance height (the clearance check would refuse it)."""
+        found = self._frames_near(table_height + TABLE_CLEARANCE)
+        return any(d < 0.0 for _, _, _, near in found for _, axis, _, d in near if axis == 2)
+
+    def _frames_near(self, z_clear: float) -> list[_NearFrames]:
+        """The frames that get a row, by body (:data:`_NearFrames`), for clearance height ``z_clear`` [m]."""
+        (lo_x, lo_y), (hi_x, hi_y) = self._lo.tolist(), self._hi.tolist()
+        margin, reach = CLEARANCE_QP_MARGIN, CLEARANCE_ACTIVATION
+        # in plain floats: a handful of points, where numpy's per-call overhead would cost
+        # more than the arithmetic
+        found: list[_NearFrames] = []
+        for body in self._bodies:
+            T = self._placo.get_T_world_frame(body.frame)
+            points = (body.offsets @ T[:3, :3].T + T[:3, 3]).tolist()  # (k, 3) in the world
+            near = []
+            for j, (x, y, z) in enumerate(points):
+                height = z - z_clear
+                beyond_x, beyond_y = max(lo_x - x, x - hi_x), max(lo_y - y, y - hi_y)
+                outside = max(beyond_x, beyond_y)
+                low = height < margin
+                if outside <= 0.0 or (not low and outside < CLEARANCE_EDGE_BAND):
+                    if height < margin + reach:
+                        near.append((j, 2, 1.0, height))
+                elif low and outside < reach:
+                    axis = 0 if beyond_x >= beyond_y else 1
+                    toward_lo = (x < lo_x) if axis == 0 else (y < lo_y)
+                    near.append((j, axis, -1.0 if toward_lo else 1.0, outside))
+            if near:
+                found.append((body, T, points, near))
+        return found
 
     @property
     def A(self) -> FloatArray:

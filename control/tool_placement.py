@@ -167,7 +167,9 @@ class ToolPlacer:
                 infeasible is solved without them.
 
         Returns:
-            The final configuration and its errors; the best iterate if not converged.
+            The final configuration and its errors; the best iterate if not converged. With
+            ``table_height``, an iterate with a clearance frame inside the region is never
+            preferred to one without, and does not count as converged.
         """
         robot, cfg = self.robot, self.config
         target = np.asarray(position, dtype=float)
@@ -197,8 +199,15 @@ class ToolPlacer:
             angle = float(np.arccos(np.clip(T[:3, 2] @ axis, -1.0, 1.0)))
             return float(np.linalg.norm(T[:3, 3] - target)), angle, T
 
+        def clear() -> bool:
+            """No clearance frame inside the region the check guards (always, without table_height)."""
+            if self._clearance is None or table_height is None:
+                return True
+            return not self._clearance.inside(table_height)
+
         best_q = q0
         best_pe, best_oe, best_T = errors()
+        best_clear = clear()
         iterations = 0
         while iterations < cfg.max_iterations:
             iterations += 1
@@ -215,12 +224,22 @@ class ToolPlacer:
                 self._solver.solve(True)
             self._placo.update_kinematics()
             pe, oe, T = errors()
-            if pe + oe < best_pe + best_oe:
-                best_q, best_pe, best_oe, best_T = robot.placo_q(self._placo), pe, oe, T
-            if pe < cfg.position_tolerance and oe < cfg.orientation_tolerance:
+            is_clear = clear()
+            # a clear iterate beats any other; then the smaller error
+            if (is_clear, -(pe + oe)) > (best_clear, -(best_pe + best_oe)):
+                best_q, best_pe, best_oe, best_T, best_clear = robot.placo_q(self._placo), pe, oe, T, is_clear
+            if is_clear and pe < cfg.position_tolerance and oe < cfg.orientation_tolerance:
                 break
-        converged = best_pe < cfg.position_tolerance and best_oe < cfg.orientation_tolerance
+        converged = best_clear and best_pe < cfg.position_tolerance and best_oe < cfg.orientation_tolerance
         if require_convergence and not converged:
+            if not best_clear:
+                raise PlacementError(
+                    f"{robot.name}: placing the tool at {target.tolist()} [m], a clearance frame stayed "
+                    f"in the region the table clearance check guards (table top at {table_height:g} m) "
+                    f"for all {cfg.max_iterations} steps; best position error {best_pe * 1e3:.1f} mm. "
+                    "Start from a posture with the idle arm higher; for the iCub, lock it raised "
+                    "(robots.icub.IDLE_ARM)."
+                )
             raise PlacementError(
                 f"{robot.name}: the tool did not reach {target.tolist()} [m] in {cfg.max_iterations} "
                 f"steps; best position error {best_pe * 1e3:.1f} mm, axis error {best_oe:.3f} rad. "

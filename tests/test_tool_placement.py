@@ -35,6 +35,16 @@ def test_a_placement_given_the_table_height_keeps_the_idle_arm_off_the_table() -
     assert check_table_clearance(robot, kept.q[None], height) >= TABLE_CLEARANCE
     # the rows are off again without the height: the same posture as the first placement
     np.testing.assert_array_equal(placer.place(position, q_start=recorded["q_start"]).q, free.q)
+    # started where the free placement ended, the tool is already there but the forearm is low:
+    # that start is not an answer; the arm moves out and the tool gets back
+    again = placer.place(position, q_start=free.q, table_height=height)
+    assert again.converged and again.iterations > 1
+    assert check_table_clearance(robot, again.q[None], height) >= TABLE_CLEARANCE
+    # a step is not enough to move it out (5 mm a step): not converged, and an error on request
+    short = ToolPlacer(robot, PlacementConfig(max_iterations=1))
+    assert not short.place(position, q_start=free.q, table_height=height).converged
+    with pytest.raises(PlacementError, match="stayed in the region the table clearance check guards"):
+        short.place(position, q_start=free.q, table_height=height, require_convergence=True)
     with pytest.raises(TableCleanError, match="table_height"):
         placer.place(position, table_height=float("nan"))
 

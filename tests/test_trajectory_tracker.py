@@ -13,7 +13,11 @@ from hypothesis import strategies as st
 
 from tableclean.cleaning_pipeline import random_table_scene
 from tableclean.control import SpongeContact, TrackerConfig, TrajectoryTracker
-from tableclean.control.command_safety import TABLE_CLEARANCE, TABLE_FOOTPRINT_MARGIN
+from tableclean.control.command_safety import (
+    TABLE_CLEARANCE,
+    TABLE_FOOTPRINT_MARGIN,
+    check_table_clearance,
+)
 from tableclean.control.placo_constraints import (
     CLEARANCE_QP_MARGIN,
     TableClearanceRows,
@@ -270,6 +274,11 @@ def test_clearance_rows_are_the_frames_height_gradient_with_the_braking_rule() -
     rows.update(height, a_step)
     braked = rows.b[i] - rows.A[i] @ placo_robot.state.q
     assert 0.0 < braked < d - CLEARANCE_QP_MARGIN  # a tracker: only what it can still brake from
+    # inside the region as the clearance check sees it: a table 6 cm higher puts the frame 3 cm in
+    assert not rows.inside(height) and check_table_clearance(robot, q[None], height) >= TABLE_CLEARANCE
+    assert rows.inside(height + 2 * d)
+    with pytest.raises(UnsafeCommandError, match=robot.clearance_frames[i]):
+        check_table_clearance(robot, q[None], height + 2 * d)
     rows.release()
     assert not rows.active and np.all(rows.A == 0.0) and np.all(rows.b == 1.0)
 
