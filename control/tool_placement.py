@@ -64,7 +64,8 @@ class PlacementResult(NamedTuple):
         position_error: distance of the tool to the target [m].
         orientation_error: angle between the tool z axis and the target axis [rad].
         iterations: QP steps taken.
-        converged: both errors are below their tolerances.
+        converged: both errors are below their tolerances (and, given the table height, no
+            clearance frame is inside the region the table clearance check guards).
     """
 
     q: FloatArray
