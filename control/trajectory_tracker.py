@@ -591,18 +591,19 @@ class TrajectoryTracker:
         Raises:
             RuntimeError: every try was infeasible.
         """
-        relaxations: list[Callable[[], None]] = []
+        try:
+            self._solver.solve(True)
+            return
+        except RuntimeError as exc:
+            infeasible = exc
+        relaxations: list[Callable[[], None]] = []  # built only here: most steps are feasible
         if not math.isinf(z_top):
             relaxations.append(lambda: self._set_force_band(z, z_lo, math.inf, a_step))
         if self._clearance is not None and self._clearance.active:
             # the clearance check after the motion refuses it if a frame then came too low
             relaxations.append(self._clearance.release)
-        try:
-            self._solver.solve(True)
-            return
-        except RuntimeError:
-            if not relaxations:
-                raise
+        if not relaxations:
+            raise infeasible
         for k, relax in enumerate(relaxations):  # each try keeps the relaxations before it
             relax()
             try:
