@@ -4,8 +4,9 @@ You will see each data set generated, each planner trained (``tableclean train``
 line per model with its test metrics. The GMM is trained in DAgger rounds (see
 :data:`GMM_DAGGER_ROUNDS`): the follow-up demos of each round start from the tables the
 previous round's planner leaves, and a round trains on its set and the earlier rounds' (see
-:data:`AGGREGATED_FROM`; the last round, whose marker teacher differs, takes only their lentil
-demos, see :data:`FIXED_AXIS_FROM`). Every round ships, as each one's validation set is made
+:data:`AGGREGATED_FROM`; the rounds whose marker teacher differs take only the lentil demos of
+the rounds before it, see :data:`FIXED_AXIS_FROM`, and the last round only the marker demos of
+its own set, see :data:`MARKER_ONLY_FROM`). Every round ships, as each one's validation set is made
 with the round before it. Each model ships as a slim checkpoint (weights, configs and
 history; no optimiser state) beside a JSON with its configs, data-set settings, seed,
 training time, final train/test metrics (``planner_evaluation.summary_metrics``, stored
@@ -47,9 +48,10 @@ DDMP_OPTIONS = (
     " --learned-temperature"
 )
 GMM_OPTIONS = "--epochs 48 --lr-drop-epochs 8 --batch-size 50 --augment 21 --workers 2 --threads 1"
-#: The last round (gmm_small) adds a coverage term to eq. 7 for its marker wipes
-#: (``--coverage-weight``, ``learning.trajectory_loss.coverage_loss``): eq. 7 alone planned them at
-#: 0.47 of their demos' length. Chosen on fresh selection sets (README, "The coverage term").
+#: The rounds of the fixed-axis teacher (:data:`FIXED_AXIS_FROM`) add a coverage term to eq. 7 for
+#: their marker wipes (``--coverage-weight``, ``learning.trajectory_loss.coverage_loss``): eq. 7
+#: alone planned them at 0.47 of their demos' length. Chosen on fresh selection sets (README, "The
+#: coverage term").
 COVERAGE_OPTIONS = "--coverage-weight 0.1"
 #: ``tableclean generate`` options of the GMM's first round. Its teacher has a habit: it always
 #: starts a wipe at the same end and steps to the same side. The default teacher picks both at
@@ -66,8 +68,8 @@ TEACHER_OPTIONS = "--reverse-probability 0 --lentil-strokes 1 --followups 0.5 --
 #: demonstrates there; the fresh demos are round 0's. A planner trained on the teacher's passes
 #: alone meets tables in its own loop that no demo showed: its drags start inside the lentils and
 #: stop short of the corner, and the lentils it leaves it never learned to reach.
-GMM_DAGGER_ROUNDS = 3
-QUICK_DAGGER_ROUNDS = 3
+GMM_DAGGER_ROUNDS = 4
+QUICK_DAGGER_ROUNDS = 4
 #: The DAgger rounds' lentil teacher always drags to the end. Round 0's stops up to 2 cm short at
 #: random: a bias of 1 cm on average, which the planner's mean learned (its drags ended 0.8 cm
 #: farther from the corner than the baseline's). In the closed loop, the teacher that knows the
@@ -89,6 +91,13 @@ AGGREGATED_FROM = 1
 #: either end. Such a round takes only the lentil demos of the rounds before it (``merge
 #: --keep-task``): their marker demos have the other teacher.
 FIXED_AXIS_FROM = 3
+#: From this round on a round takes only the marker demos of its own set. Round 3's planner stalled
+#: on a few marker tables (3.7 to 16 % left after 5 passes): the stain's remnant 1-2 cm from the
+#: table's near edge, its plans 4-6 cm farther out. Round 4's follow-ups start from the tables it
+#: leaves, and its marker demos end the stalls; its lentil demos, trained on too, dragged 0.5 cm
+#: worse than round 3 on fresh selection sets (mostly on the -0.15 m table), so they stay out
+#: (README, "Round 4").
+MARKER_ONLY_FROM = 4
 
 
 def gmm_rounds(dagger_rounds: int) -> dict[str, str]:
@@ -104,23 +113,35 @@ def gmm_rounds(dagger_rounds: int) -> dict[str, str]:
     return rounds
 
 
-def gmm_train_options(name: str, options: str) -> str:
-    """The ``tableclean train`` options of GMM round ``name``: ``options``, and for gmm_small the
-    coverage term."""
-    return f"{options} {COVERAGE_OPTIONS}" if name == "gmm_small" else options
+def round_index(name: str, dagger_rounds: int) -> int:
+    """The DAgger round of GMM model ``name``: k for gmm_small_round<k>, ``dagger_rounds`` for gmm_small."""
+    return int(name.removeprefix("gmm_small_round")) if name != "gmm_small" else dagger_rounds
+
+
+def gmm_train_options(name: str, options: str, dagger_rounds: int) -> str:
+    """The ``tableclean train`` options of GMM round ``name``: ``options``, and from
+    :data:`FIXED_AXIS_FROM` on the coverage term."""
+    coverage = round_index(name, dagger_rounds) >= FIXED_AXIS_FROM
+    return f"{options} {COVERAGE_OPTIONS}" if coverage else options
 
 
 #: name -> (planner, task, demos, train options, generate options), in training order.
 FULL = {
     **{
-        name: ("gmm", "wipe", 659, gmm_train_options(name, GMM_OPTIONS), extra)
+        name: ("gmm", "wipe", 659, gmm_train_options(name, GMM_OPTIONS, GMM_DAGGER_ROUNDS), extra)
         for name, extra in gmm_rounds(GMM_DAGGER_ROUNDS).items()
     },
     "ddmp": ("ddmp", "sweep", 50, f"{DDMP_OPTIONS} --threads 1", ""),
 }
 QUICK = {
     **{
-        name: ("gmm", "wipe", 16, gmm_train_options(name, "--epochs 1 --batch-size 8 --threads 1"), extra)
+        name: (
+            "gmm",
+            "wipe",
+            16,
+            gmm_train_options(name, "--epochs 1 --batch-size 8 --threads 1", QUICK_DAGGER_ROUNDS),
+            extra,
+        )
         for name, extra in gmm_rounds(QUICK_DAGGER_ROUNDS).items()
     },
     "ddmp": ("ddmp", "sweep", 6, "--stage-epochs 1 1 1 --stage-batches 2 100 100 --threads 1", ""),
@@ -135,14 +156,14 @@ def aggregated(dagger_rounds: int) -> dict[str, tuple[str, ...]]:
     }
 
 
-def lentils_only(name: str, source: str) -> bool:
-    """Whether GMM round ``name`` takes only the lentil demos of round ``source``'s set: those
-    of another marker teacher (:data:`FIXED_AXIS_FROM`)."""
-
-    def index(round_name: str) -> int:
-        return int(round_name.removeprefix("gmm_small_round")) if round_name != "gmm_small" else 10**6
-
-    return index(source) < FIXED_AXIS_FROM <= index(name)
+def kept_task(name: str, source: str, dagger_rounds: int) -> str | None:
+    """The one task GMM round ``name`` takes of round ``source``'s set, or None for all its demos:
+    the lentils of another marker teacher's set (:data:`FIXED_AXIS_FROM`), the marker of its own
+    set from :data:`MARKER_ONLY_FROM` on."""
+    at, of = round_index(name, dagger_rounds), round_index(source, dagger_rounds)
+    if of < FIXED_AXIS_FROM <= at:
+        return "wipe-lentils"
+    return "wipe-marker" if of == at >= MARKER_ONLY_FROM else None
 
 
 def shipped(dagger_rounds: int) -> tuple[str, ...]:
@@ -230,6 +251,7 @@ def ship(
     work: Path,
     out: Path,
     models: tuple[Path, ...],
+    dagger_rounds: int,
 ) -> dict:
     """Generate model ``name``'s data, train it (resumably), write its slim checkpoint and JSON to ``out``.
 
@@ -247,8 +269,8 @@ def ship(
         data = work / f"{name}_aggregated.h5"
         merge_command = ["merge", *(str(path) for path in merged), "--out", str(data)]
         for source, path in zip(sources, merged, strict=True):
-            if lentils_only(name, source):
-                merge_command += ["--keep-task", str(path), "wipe-lentils"]
+            if (task_kept := kept_task(name, source, dagger_rounds)) is not None:
+                merge_command += ["--keep-task", str(path), task_kept]
         if tableclean([*merge_command, "--no-progress"]) != 0:
             raise SystemExit(f"merging the sets of {', '.join(sources)} failed")
     extra_args = extra.split()
@@ -345,7 +367,7 @@ def main() -> None:
         if args.only and name != args.only:
             continue
         target = out if name in ships else rounds
-        record = ship(name, specs, merges.get(name, ()), work, target, (out, rounds))
+        record = ship(name, specs, merges.get(name, ()), work, target, (out, rounds), dagger_rounds)
         shown = {k: round(v, 4) for k, v in record["metrics"].items() if k.startswith("test")}
         print(
             f"{out / record['checkpoint']}: {record['epochs']} epochs, {record['train_seconds']} s; {shown}"
