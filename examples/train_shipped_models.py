@@ -15,7 +15,7 @@ regenerates and checks. Data and runs go to ``--work``; a rerun resumes them. Th
 stage 1 inserts object images cut from marker-free renders of fresh scenes (paper 2 Fig. 5b,
 ``objects.npz``).
 
-    python examples/train_shipped_models.py            # models/ (40-65 min per GMM round on 2 cores)
+    python examples/train_shipped_models.py            # models/ (40-80 min per GMM round on 2 cores)
     python examples/train_shipped_models.py --quick    # tiny sets, 1 epoch, into out/quick_models
 """
 
@@ -92,11 +92,11 @@ AGGREGATED_FROM = 1
 #: --keep-task``): their marker demos have the other teacher.
 FIXED_AXIS_FROM = 3
 #: From this round on a round takes only the marker demos of its own set. Round 3's planner stalled
-#: on a few marker tables (3.7 to 16 % left after 5 passes): the stain's remnant 1-2 cm from the
-#: table's near edge, its plans 4-6 cm farther out. Round 4's follow-ups start from the tables it
-#: leaves, and its marker demos end the stalls; its lentil demos, trained on too, dragged 0.5 cm
-#: worse than round 3 on fresh selection sets (mostly on the -0.15 m table), so they stay out
-#: (README, "Round 4").
+#: on 3 of the paper-1 experiment's 15 marker tables (3.7 to 16 % left after 5 passes): the stain's
+#: remnant 1-2 cm from the table's near edge, its plans 4-6 cm farther out. Round 4's follow-ups
+#: start from the tables it leaves, and trained on, they end those stalls; its lentil demos, trained
+#: on too, dragged 0.5 cm farther from the corner than round 3 on two fresh selection sets (mostly on
+#: the -0.15 m table), so they stay out (README, "Round 4").
 MARKER_ONLY_FROM = 4
 
 
