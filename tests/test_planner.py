@@ -79,7 +79,9 @@ def test_gmm_plan_and_plan_many_agree_and_carry_covariances() -> None:
         assert isinstance(one.raw, GmmOutputs) and one.raw.outputs.shape == (45,)
         np.testing.assert_allclose(one.trajectory, many.trajectory[i], atol=1e-6)
         assert one.covariance is not None
-        np.testing.assert_allclose(one.covariance, many.covariance[i], atol=1e-9)
+        # a float32 network: a batch of 3 may take other kernels than a batch of 1 (3e-6 apart on
+        # an AMD EPYC with AVX2)
+        np.testing.assert_allclose(one.covariance, many.covariance[i], rtol=1e-5, atol=1e-9)
     # float images in [0, 1] plan as their uint8 originals, and torch tensors are accepted
     as_float = planner.plan(images[0].astype(np.float32) / 255.0).trajectory
     np.testing.assert_allclose(as_float, planner.plan(torch.as_tensor(images[0])).trajectory, atol=1e-6)
