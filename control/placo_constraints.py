@@ -43,6 +43,16 @@ def placo_joint_columns(robot: RobotModel, placo_robot: placo.RobotWrapper) -> N
     return np.array([placo_robot.get_joint_offset(name) for name in robot.joint_names], dtype=np.intp)
 
 
+def placo_joint_slice(robot: RobotModel, placo_robot: placo.RobotWrapper) -> slice | NDArray[np.intp]:
+    """:func:`placo_joint_columns` as a slice when the joints are in placo's order (the
+    robots here), else the (n,) index array: a slice indexes without a copy, in a tick's
+    hot loop."""
+    columns = placo_joint_columns(robot, placo_robot)
+    if np.array_equal(columns, np.arange(columns[0], columns[0] + len(columns))):
+        return slice(int(columns[0]), int(columns[0]) + len(columns))
+    return columns
+
+
 def to_placo_rows(robot: RobotModel, placo_robot: placo.RobotWrapper, A: FloatArray) -> FloatArray:
     """Rows (m, n) on the model's q as rows (m, nq_placo) on placo's q (base columns zero)."""
     A_placo = np.zeros((A.shape[0], len(placo_robot.state.q)))
@@ -68,7 +78,7 @@ def add_joint_inequalities(
     return constraint
 
 
-def braking_step(distance: FloatArray, a_step: FloatArray) -> FloatArray:
+def braking_step(distance: FloatArray, a_step: FloatArray, out: FloatArray | None = None) -> FloatArray:
     """Largest step [rad] toward a limit ``distance`` away from which the joint can still stop.
 
     Steps may shrink by at most A = a_max dt^2 per sample, so from a step s the
@@ -80,9 +90,19 @@ def braking_step(distance: FloatArray, a_step: FloatArray) -> FloatArray:
     Args:
         distance: (n,) distance to the limit [rad], >= 0.
         a_step: (n,) A = a_max dt^2 [rad].
+        out: (n,) float array to write the result into (a tracker's per-sample buffer; it
+            may be ``distance`` itself); default a new array.
     """
-    d = np.maximum(distance, 0.0)
-    return np.asarray(a_step * (np.sqrt(1.0 + 2.0 * d / a_step) - 1.0), dtype=float)
+    # in place, in the order of a * (sqrt(1 + 2 d / a) - 1): a tick's few joints cost numpy
+    # calls more than arithmetic, and a new array per call costs more than the ufunc
+    step = np.maximum(distance, 0.0, out=out)
+    step *= 2.0
+    step /= a_step
+    step += 1.0
+    np.sqrt(step, out=step)
+    step -= 1.0
+    step *= a_step
+    return step
 
 
 def braking_step_scalar(distance: float, a_step: float) -> float:

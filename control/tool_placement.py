@@ -93,18 +93,18 @@ def tilt_target(R_root_tool: FloatArray, axis: FloatArray) -> FloatArray:
     Returns:
         (3, 3) target rotation.
     """
-    z = R_root_tool[:, 2]
-    # cross product and norms written out: np.cross costs ~20 us on 3-vectors
-    v = np.array(
-        [z[1] * axis[2] - z[2] * axis[1], z[2] * axis[0] - z[0] * axis[2], z[0] * axis[1] - z[1] * axis[0]]
-    )
-    s = math.sqrt(float(v @ v))
-    c = float(z @ axis)
+    # in plain floats: on 3-vectors numpy's per-call overhead costs more than the arithmetic
+    # (the sums run in numpy's order, so the result is the same to the bit)
+    zx, zy, zz = R_root_tool[:, 2].tolist()
+    ax, ay, az = np.asarray(axis, dtype=float).tolist()
+    vx, vy, vz = zy * az - zz * ay, zz * ax - zx * az, zx * ay - zy * ax
+    s = math.sqrt(vx * vx + vy * vy + vz * vz)
+    c = zx * ax + zy * ay + zz * az
     if s < 1e-12:
         if c > 0.0:
             return R_root_tool.copy()
         return axis_angle_matrix(R_root_tool[:, 0], np.pi) @ R_root_tool  # opposite: half a turn
-    return axis_angle_matrix(v / s, math.atan2(s, c)) @ R_root_tool
+    return axis_angle_matrix((vx / s, vy / s, vz / s), math.atan2(s, c)) @ R_root_tool
 
 
 def yaw_rotation(yaw: float) -> FloatArray:

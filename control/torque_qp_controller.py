@@ -441,7 +441,34 @@ class TorqueQPController:
             max_iter=cfg.max_iterations,
             **OSQP_SETTINGS,
         )
+        # osqp.OSQP's update and solve wrap the extension's solver: they also keep a copy of
+        # the problem for its derivatives and copy every info field into a new namespace,
+        # which took about 40 % of a tick. The tick calls the extension's solver the same
+        # way itself (_solve_osqp), and falls back to the public calls on an osqp without it.
+        extension = getattr(self._solver, "_solver", None)
+        lean = all(hasattr(extension, name) for name in ("update_data_vec", "update_data_mat", "solve"))
+        self._osqp_extension = extension if lean else None
         self.tick = 0
+
+    def _solve_osqp(
+        self, Px: FloatArray, q: FloatArray, Ax: FloatArray, lo: FloatArray, up: FloatArray
+    ) -> tuple[bool, int, str, FloatArray]:
+        """Update the OSQP problem's values (its sparsity is fixed) and solve it.
+
+        Returns:
+            (solved, iterations, status text, solution x).
+        """
+        extension = self._osqp_extension
+        if extension is None:
+            self._solver.update(Px=Px, q=q, Ax=Ax, l=lo, u=up)
+            result = self._solver.solve(raise_error=False)
+            info, x = result.info, result.x
+        else:  # what osqp.OSQP.update and .solve call, in their order, with their bounds clipping
+            extension.update_data_vec(q=q, l=np.maximum(lo, -OSQP_INF), u=np.minimum(up, OSQP_INF))
+            extension.update_data_mat(P_x=Px, P_i=None, A_x=Ax, A_i=None)
+            extension.solve()
+            info, x = extension.info, extension.solution.x
+        return info.status_val == _OSQP_SOLVED, int(info.iter), str(info.status), x
 
     def reset(self, posture: ArrayLike | None = None) -> None:
         """Restart the tick count; optionally set a new (n,) reference posture [rad]."""
@@ -588,13 +615,11 @@ class TorqueQPController:
         z, iterations, solver_name = None, 0, cfg.solver
         osqp_status = "not used"
         if cfg.solver == "osqp":
-            solver = self._solver
-            solver.update(Px=Ps.ravel()[self._P_idx], q=lin_s, Ax=As.ravel()[self._A_idx], l=lo, u=up)
-            result = solver.solve(raise_error=False)
-            osqp_status = str(result.info.status)
-            iterations = int(result.info.iter)
-            if result.info.status_val == _OSQP_SOLVED and np.isfinite(result.x).all():
-                z = result.x
+            solved, iterations, osqp_status, x_osqp = self._solve_osqp(
+                Ps.ravel()[self._P_idx], lin_s, As.ravel()[self._A_idx], lo, up
+            )
+            if solved and np.isfinite(x_osqp).all():
+                z = x_osqp
         if z is None and (cfg.solver == "daqp" or cfg.daqp_fallback):
             # OSQP's ADMM crawls when many torque bounds are active at once (a reference
             # jump, an unexpected force); DAQP's dual active-set method solves the same

@@ -81,6 +81,7 @@ from tableclean.control.placo_constraints import (
     braking_step,
     braking_step_scalar,
     placo_joint_columns,
+    placo_joint_slice,
     to_placo_rows,
 )
 from tableclean.control.tool_placement import (
@@ -296,6 +297,7 @@ class TrajectoryTracker:
             self._placo.set_joint_limits(name, float(low), float(high))
         self._lo, self._hi = lo, hi
         self._columns = placo_joint_columns(robot, self._placo)
+        self._joints = placo_joint_slice(robot, self._placo)  # the same columns, as a slice if it can
         solver = placo.KinematicsSolver(self._placo)
         solver.mask_fbase(True)
         solver.enable_joint_limits(True)
@@ -524,23 +526,36 @@ class TrajectoryTracker:
         tolerance_sq = cfg.position_tolerance**2
         out = np.empty((len(targets), robot.nq))
         ticks = np.empty(len(targets))
+        # per-sample buffers, written in place: a tick's vectors are short, and numpy's
+        # per-call cost is then mostly the new arrays
+        n = robot.nq
+        signed_q, step_cap, box_b = np.empty(2 * n), np.empty(2 * n), np.empty(2 * n)
+        row_b = np.empty(len(rows.b))
         for k, target in enumerate(targets):
             tick_start = time.perf_counter()
             # the whole step of this sample: velocity and acceleration at the commanded
             # rate, and slow enough to stop before a joint limit (braking_step)
             # rows [I; -I]: up and down at once, (2 n,) vectors
-            drift = q_prev - q_prev2
-            signed_q = np.concatenate([q_prev, -q_prev])
-            to_limit = bounds - signed_q
-            step_cap = np.minimum(v_step2, np.concatenate([drift, -drift]) + a_step2)
-            self._box.b = signed_q + np.minimum(step_cap, braking_step(to_limit, a_step2))
+            np.subtract(q_prev, q_prev2, out=step_cap[:n])  # the drift, then its cap
+            np.negative(step_cap[:n], out=step_cap[n:])
+            step_cap += a_step2
+            np.minimum(v_step2, step_cap, out=step_cap)
+            signed_q[:n] = q_prev
+            np.negative(q_prev, out=signed_q[n:])
+            np.subtract(bounds, signed_q, out=box_b)  # the distance to each limit
+            braking_step(box_b, a_step2, out=box_b)
+            np.minimum(step_cap, box_b, out=box_b)
+            box_b += signed_q
+            self._box.b = box_b
             if self._inequalities is not None:
                 # the same braking rule on each row r = a . q of A q <= b, whose rate can
                 # change by at most sum |a_i| A_i per sample
                 r_prev = rows.A @ q_prev
-                self._inequalities.b = np.minimum(
-                    rows.b, r_prev + braking_step(rows.b - r_prev, row_capacity)
-                )
+                np.subtract(rows.b, r_prev, out=row_b)
+                braking_step(row_b, row_capacity, out=row_b)
+                row_b += r_prev
+                np.minimum(rows.b, row_b, out=row_b)
+                self._inequalities.b = row_b
             if self._clearance is not None:
                 self._clearance.update(table_height, a_step)
             self._position.target_world = target
@@ -623,10 +638,10 @@ class TrajectoryTracker:
         samples instead of making the QP infeasible.
         """
         J_z = self._placo.frame_jacobian(self.robot.tool_frame, "local_world_aligned")[2, 6:]
-        Jq = float(J_z @ self._placo.state.q[self._columns])
+        Jq = float(J_z @ self._placo.state.q[self._joints])
         capacity = float(np.abs(J_z) @ a_step)
-        self._force_rows[0, self._columns] = J_z
-        self._force_rows[1, self._columns] = -J_z
+        self._force_rows[0, self._joints] = J_z
+        self._force_rows[1, self._joints] = -J_z
         self._force.A = self._force_rows
         # an inactive upper bound (z_hi = inf) is a row 1 m away, so the problem keeps its shape
         up = min(z + braking_step_scalar(z_hi - z, capacity), z + 1.0)

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 import xml.etree.ElementTree as ET
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -61,9 +61,9 @@ def matrix_to_rpy(R: FloatArray) -> FloatArray:
     return np.array([roll, pitch, yaw])
 
 
-def axis_angle_matrix(axis: FloatArray, angle: float) -> FloatArray:
+def axis_angle_matrix(axis: Sequence[float] | FloatArray, angle: float) -> FloatArray:
     """Rotation of ``angle`` [rad] about the unit ``axis`` (3,), by Rodrigues' formula."""
-    x, y, z = (float(v) for v in axis)
+    x, y, z = map(float, axis)
     norm = math.sqrt(x * x + y * y + z * z)
     x, y, z = x / norm, y / norm, z / norm
     c, s = math.cos(angle), math.sin(angle)

@@ -290,3 +290,26 @@ def test_an_infeasible_qp_raises_with_its_tick(icub: ICubArmModel) -> None:
 def test_bad_configurations_are_refused(changes: dict[str, Any]) -> None:
     with pytest.raises(ControlInputError):
         dataclasses.replace(TorqueQPConfig(), **changes)
+
+
+def test_the_lean_osqp_calls_give_the_public_interfaces_commands(icub: ICubArmModel) -> None:
+    """The tick calls osqp's extension solver itself (``_solve_osqp``); with the installed osqp it
+    does, and over a closed loop in and out of contact its commands are those of osqp.OSQP's
+    public update and solve, to the bit."""
+    trajectory = icub_circle(2.0)
+    q0 = ToolPlacer(icub).place(trajectory.position[0] + [0.0, 0.0, 1e-3]).q
+    lean = TorqueQPController(icub, posture=q0)
+    public = TorqueQPController(icub, posture=q0)
+    assert lean._osqp_extension is not None
+    public._osqp_extension = None
+    simulation = ContactSimulation(icub, TableContact(ICUB_HEIGHT), q0)
+    state = simulation.state
+    contact_ticks = 0
+    for k in range(400):
+        a = lean.compute(state.q, state.qd, state.force, trajectory.target(k))
+        b = public.compute(state.q, state.qd, state.force, trajectory.target(k))
+        assert np.array_equal(a.tau, b.tau) and np.array_equal(a.force, b.force)
+        assert (a.iterations, a.solver) == (b.iterations, b.solver)
+        contact_ticks += a.in_contact
+        state = simulation.step(a.tau)
+    assert contact_ticks > 200

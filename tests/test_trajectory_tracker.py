@@ -21,8 +21,10 @@ from tableclean.control.command_safety import (
 from tableclean.control.placo_constraints import (
     CLEARANCE_QP_MARGIN,
     TableClearanceRows,
+    braking_step,
     clearance_bodies,
     placo_joint_columns,
+    placo_joint_slice,
 )
 from tableclean.control.trajectory_tracker import CLOSED_LOOP_TRACKING
 from tableclean.errors import (
@@ -395,3 +397,24 @@ def test_fuzzed_paths_never_give_an_unsafe_command(
     assert np.all(robot.joint_inequalities.violation(q) <= 1e-9)
     step = np.abs(np.diff(q, axis=0)) / (robot.limits.velocity * result.dt)
     assert step.max() <= 1.0 + 1e-6
+
+
+def test_braking_step_in_place_is_the_formula_and_joint_slices_are_placos_columns() -> None:
+    """The tick's in-place braking step is a (sqrt(1 + 2 d / a) - 1) with d clipped at 0, written
+    into the buffer it is given; the joints' slice indexes placo's q as their columns do."""
+    rng = np.random.default_rng(3)
+    distance = np.concatenate([rng.uniform(-0.1, 0.5, 40), [0.0]])
+    a_step = rng.uniform(1e-5, 1e-2, len(distance))
+    expected = a_step * (np.sqrt(1.0 + 2.0 * np.maximum(distance, 0.0) / a_step) - 1.0)
+    assert np.array_equal(braking_step(distance, a_step), expected)
+    buffer = distance.copy()
+    assert braking_step(buffer, a_step, out=buffer) is buffer
+    assert np.array_equal(buffer, expected)
+    # it can stop in time: s + (s - A) + ... = s^2 / (2 A) + s covers the distance exactly
+    d = np.maximum(distance, 0.0)
+    assert np.allclose(expected**2 / (2 * a_step) + expected, d, rtol=1e-9, atol=1e-15)
+    for robot in (ICubArmModel("left"), KukaLwrModel()):
+        placo_robot = robot.make_placo_robot()
+        q = np.arange(len(placo_robot.state.q), dtype=float)
+        columns = placo_joint_columns(robot, placo_robot)
+        assert np.array_equal(q[placo_joint_slice(robot, placo_robot)], q[columns])
