@@ -619,7 +619,11 @@ def _evaluate_planner(args: argparse.Namespace) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``tableclean``."""
-    parser = argparse.ArgumentParser(prog="tableclean", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(
+        prog="tableclean",
+        description="Teach a robot to clean a table from demonstrations: paper 1 (iCub wiping) and "
+        "paper 2 (KUKA sweeping) in simulation.",
+    )
     commands = parser.add_subparsers(dest="command", required=True)
     demo = commands.add_parser(
         "demo", help="place both robots' tools, then clean and sweep with the shipped planners"
