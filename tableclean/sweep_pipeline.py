@@ -28,6 +28,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import sys
 import time
 import warnings
 from dataclasses import dataclass, replace
@@ -66,6 +67,10 @@ DEFAULT_DDMP_CHECKPOINT = SHIPPED_MODELS / "ddmp.pt"
 #: Temporal scaling accepted [-]: paper 2 tests x0.5 and x2; beyond [0.25, 4] the KUKA's
 #: velocity limits or the tracker's 1 s sample period bound it.
 TAU_RANGE = (0.25, 4.0)
+#: Farthest dustpan move from the training pan that ``experiment paper2`` tests with success
+#: [m]: 24/24 sweeps with the pan moved 4-6 cm, 1-3/24 at 10-11 cm (the goal change shifts the
+#: whole path, so the brush passes beside the object). ``tableclean sweep`` notes a larger move.
+TESTED_GOAL_SHIFT = 0.06
 
 
 def _teacher() -> SweepTeacherConfig:
@@ -421,6 +426,16 @@ def run_sweep(args: argparse.Namespace) -> int:
         source = f"random training-region scene, seed {args.seed}"
     config = SweepConfig(tau=args.tau, goal=None if args.goal is None else (args.goal[0], args.goal[1]))
     planner = load_ddmp_planner(args.checkpoint)
+    if config.goal is not None:
+        shift = math.dist(config.goal, DEFAULT_DUSTPAN.position)
+        if shift > TESTED_GOAL_SHIFT:
+            print(
+                f"note: the dustpan is {100 * shift:.0f} cm from the training pan "
+                f"{list(DEFAULT_DUSTPAN.position)} m; experiment paper2 succeeds up to "
+                f"{100 * TESTED_GOAL_SHIFT:.0f} cm and rarely at 10-11 cm: a DMP goal change shifts the "
+                "whole path, and the brush may pass beside the trash",
+                file=sys.stderr,
+            )
     outcome = SweepPipeline(scene, planner, config).run()
     report: dict[str, Any] = {
         "scene": source,

@@ -85,12 +85,22 @@ def test_clean_prints_one_line_per_repetition(capsys: pytest.CaptureFixture[str]
 def test_sweep_json_with_goal_and_tau(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     argv = ["sweep", "--goal", "0.6", "0.3", "--tau", "2", "--json", "--out", str(tmp_path)]
     assert main([*argv, "--checkpoint", str(tiny_ddmp_checkpoint())]) == 0
-    report = json.loads(capsys.readouterr().out)
+    captured = capsys.readouterr()
+    report = json.loads(captured.out)
     assert report["success"] is True
     assert report["dustpan_m"] == [0.6, 0.3] and report["tau"] == 2.0
     assert report["duration_s"] == pytest.approx(19.16)
     assert report["end_pose"][0] == pytest.approx(0.60, abs=3e-3)
     assert {Path(p).name for p in report["outputs"]} == {"sweep.png", "sweep_motion.png", "sweep.json"}
+    assert "note:" not in captured.err  # 5 cm: inside what experiment paper2 tests
+
+
+def test_sweep_notes_a_dustpan_moved_beyond_the_tested_range(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["sweep", "--goal", "0.7", "0.3", "--json", "--checkpoint", str(tiny_ddmp_checkpoint())]) == 0
+    captured = capsys.readouterr()
+    json.loads(captured.out)  # the JSON stays clean on stdout
+    assert "note: the dustpan is 15 cm from the training pan" in captured.err
+    assert "succeeds up to 6 cm" in captured.err
 
 
 def test_sweep_prints_success_and_distance(capsys: pytest.CaptureFixture[str]) -> None:
