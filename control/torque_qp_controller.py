@@ -442,9 +442,10 @@ class TorqueQPController:
             **OSQP_SETTINGS,
         )
         # osqp.OSQP's update and solve wrap the extension's solver: they also keep a copy of
-        # the problem for its derivatives and copy every info field into a new namespace,
-        # which took about 40 % of a tick. The tick calls the extension's solver the same
-        # way itself (_solve_osqp), and falls back to the public calls on an osqp without it.
+        # the problem for its derivatives and copy every info field into a new namespace, an
+        # eighth of a tick (277 -> 240 us on the benchmark's wipe). The tick calls the
+        # extension's solver the same way itself (_solve_osqp), and falls back to the public
+        # calls on an osqp without it.
         extension = getattr(self._solver, "_solver", None)
         lean = all(hasattr(extension, name) for name in ("update_data_vec", "update_data_mat", "solve"))
         self._osqp_extension = extension if lean else None
