@@ -426,6 +426,7 @@ def run_sweep(args: argparse.Namespace) -> int:
         source = f"random training-region scene, seed {args.seed}"
     config = SweepConfig(tau=args.tau, goal=None if args.goal is None else (args.goal[0], args.goal[1]))
     planner = load_ddmp_planner(args.checkpoint)
+    pipeline = SweepPipeline(scene, planner, config)  # checks the goal first
     if config.goal is not None:
         shift = math.dist(config.goal, DEFAULT_DUSTPAN.position)
         if shift > TESTED_GOAL_SHIFT:
@@ -436,7 +437,7 @@ def run_sweep(args: argparse.Namespace) -> int:
                 "whole path, and the brush may pass beside the trash",
                 file=sys.stderr,
             )
-    outcome = SweepPipeline(scene, planner, config).run()
+    outcome = pipeline.run()
     report: dict[str, Any] = {
         "scene": source,
         "checkpoint": str(args.checkpoint or DEFAULT_DDMP_CHECKPOINT),
