@@ -62,7 +62,13 @@ COVERAGE_OPTIONS = "--coverage-weight 0.1"
 #: of one- and two-stroke drags stops short of the corner. Half the wipes are follow-ups: the table
 #: after an earlier, imperfect pass (``sim.wipe_demos``), so the planner learns the repetitions
 #: after the first. The images are table-only, as ``tableclean clean`` shows them to the planner.
-TEACHER_OPTIONS = "--reverse-probability 0 --lentil-strokes 1 --followups 0.5 --table-only"
+#: ``--gathered-drag-to-aim``: the shipped rounds' lentil teacher, from before
+#: ``TeacherConfig.gathered_to_corner``; it dragged lentils already nearer corner o than the hand's
+#: stop out of the corner, so their sets' follow-ups hold such drags. Kept so that the recipe makes
+#: the shipped models' sets again; a new round would drop it.
+TEACHER_OPTIONS = (
+    "--reverse-probability 0 --lentil-strokes 1 --followups 0.5 --table-only --gathered-drag-to-aim"
+)
 #: DAgger rounds after the first (Ross et al. 2011): round k's follow-ups start from the tables that
 #: 1 to 4 passes of round k-1's planner leave (``generate --followup-planner``), and the teacher
 #: demonstrates there; the fresh demos are round 0's. A planner trained on the teacher's passes

@@ -240,6 +240,8 @@ class WipeDemoSettings:
             del values["teacher"]["lentil_shortfall"]
         if not values["teacher"]["fixed_axis_sign"]:
             del values["teacher"]["fixed_axis_sign"]
+        if not values["teacher"]["gathered_to_corner"]:  # the teacher before the setting existed
+            del values["teacher"]["gathered_to_corner"]
         return {
             "generator": GENERATOR,
             "generator_version": GENERATOR_VERSION,

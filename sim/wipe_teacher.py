@@ -118,6 +118,11 @@ class TeacherConfig:
             not decide: across scenes it starts at either end, as if at random, and a planner
             that regresses to the demos' mean averages the two into a short stroke at the
             stain's centre.
+        gathered_to_corner: a drag whose lentils' centroid already lies nearer corner o than
+            its aim (the hand's stop, :func:`lentil_drag`) heads for o (default). False is
+            the teacher of the shipped data sets: it headed for the aim, which then lies
+            behind the lentils, and dragged a pile in the corner out across the table (a pile
+            3 cm from o went to 27 cm).
     """
 
     variability: float = 1.0
@@ -140,6 +145,7 @@ class TeacherConfig:
     two_stroke_probability: float = 0.3
     lentil_strokes: int = 2
     fixed_axis_sign: bool = False
+    gathered_to_corner: bool = True
 
     def __post_init__(self) -> None:
         positive = ("sponge_width", "sponge_depth", "corner_radius", "jitter_smoothing")
@@ -351,8 +357,10 @@ def lentil_drag(
     takes the ones across 1.5 swaths (what two strokes sweep) that lie farthest from o in
     sum; any others wait for the next repetition. The drag runs from behind them (the
     sponge's leading edge ``behind`` beyond their rear) through their centroid c toward
-    where the hand stops when it has brought the lentils into the corner: o moved inside
-    the table by the lentils' lead on the sponge plus :data:`LENTIL_EDGE_MARGIN`. Each
+    where the hand stops when it has brought the lentils into the corner (the aim): o moved
+    inside the table by the lentils' lead on the sponge plus :data:`LENTIL_EDGE_MARGIN`; if
+    their centroid is nearer o than the aim already, toward o
+    (:attr:`TeacherConfig.gathered_to_corner`). Each
     stroke ends where it leaves the reach band, or earlier, where the lentils ahead of the
     middle half of the sponge come within :data:`LENTIL_EDGE_MARGIN` of the table's edge
     (lentils at the sponge's outer quarters may still fall off a corner). A cluster wider
@@ -396,9 +404,13 @@ def lentil_drag(
     if np.count_nonzero(far) >= MIN_TO_GATHER:
         centers, far_from_o = centers[far], far_from_o[far]
     turn = rng.normal(0.0, 0.25 * config.direction_spread * var)
+    aim_from_o = float(np.linalg.norm(aim - o))
 
     def heading(c: FloatArray) -> float:
-        return math.atan2(aim[1] - c[1], aim[0] - c[0]) + turn
+        # lentils nearer o than the aim: toward the aim would be away from the corner
+        gathered = config.gathered_to_corner and float(np.linalg.norm(c - o)) < aim_from_o
+        target = o if gathered else aim
+        return math.atan2(target[1] - c[1], target[0] - c[0]) + turn
 
     c = centers.mean(axis=0)
     e_u, e_v = _axes(heading(c))

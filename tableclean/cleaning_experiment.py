@@ -89,7 +89,12 @@ SCENE_SEED_OFFSET = 50_000
 #: cover it, and drags lentils in one stroke, always to the end; ``TEACHER_OPTIONS``,
 #: ``DAGGER_TEACHER_OPTIONS`` and the last round's options of ``examples/train_shipped_models.py``).
 OVERLAY_TEACHER = TeacherConfig(
-    reverse_probability=0.0, lentil_strokes=1, lentil_shortfall=0.0, fixed_axis_sign=True, extra_strokes=0
+    reverse_probability=0.0,
+    lentil_strokes=1,
+    lentil_shortfall=0.0,
+    fixed_axis_sign=True,
+    extra_strokes=0,
+    gathered_to_corner=False,  # as the shipped sets' teacher (it differs on gathered lentils only)
 )
 #: Half the sponge's depth [m]: how far beyond the hand the lentils it pushes lie (sponge 6 x 4 cm).
 SPONGE_HALF_DEPTH = TeacherConfig().sponge_depth / 2

@@ -321,6 +321,7 @@ def _generate(args: argparse.Namespace) -> int:
                     lentil_shortfall=args.lentil_shortfall,
                     fixed_axis_sign=args.fixed_axis_sign,
                     extra_strokes=args.extra_strokes,
+                    gathered_to_corner=not args.gathered_drag_to_aim,
                 ),
                 followup_fraction=args.followups,
                 followup_passes=args.followup_passes,
@@ -442,6 +443,7 @@ def _teacher_spread(dataset: DemoDataset[WipeDemo], indices: np.ndarray) -> tupl
     style: dict[str, Any] = {
         k: tuple(v) if isinstance(v, list) else v for k, v in dataset.settings.get("teacher", {}).items()
     }
+    style.setdefault("gathered_to_corner", False)  # a set's teacher before the setting existed
     config = TeacherConfig(**style)
     first, second = [], []
     for index in indices:
@@ -766,6 +768,12 @@ def build_parser() -> argparse.ArgumentParser:
         default=TeacherConfig().extra_strokes,
         help="the wipe teacher adds up to N marker strokes at random beyond the fewest that cover the "
         "stain (default 2; 0: a teacher with a habit, who always wipes with the fewest)",
+    )
+    gen.add_argument(
+        "--gathered-drag-to-aim",
+        action="store_true",
+        help="the lentil teacher of the shipped data sets: it dragged lentils already nearer corner o "
+        "than the hand's stop toward that stop, out of the corner (default: toward o)",
     )
     gen.add_argument(
         "--table-only",

@@ -70,6 +70,12 @@ def test_generate_with_followups_a_habitual_teacher_and_table_only_images_record
         assert dataset.settings["teacher"]["lentil_shortfall"] == 0.0
         assert dataset.settings["teacher"]["fixed_axis_sign"] is True
         assert dataset.settings["teacher"]["extra_strokes"] == 0
+        assert dataset.settings["teacher"]["gathered_to_corner"] is True  # the default lentil teacher
+    old = tmp_path / "old.h5"  # the shipped sets' lentil teacher: recorded by the key's absence
+    old_args = [*args[:6], str(old), *args[7:], "--gathered-drag-to-aim", "--no-progress"]
+    assert main(old_args) == 0
+    with DemoDataset(old, WipeDemo) as dataset:
+        assert "gathered_to_corner" not in dataset.settings["teacher"]
     capsys.readouterr()
     assert main([*args, "--lentil-shortfall", "-0.01", "--no-progress"]) == 2
     assert "TeacherConfig.lentil_shortfall must be finite and >= 0" in capsys.readouterr().err

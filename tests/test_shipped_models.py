@@ -58,6 +58,8 @@ def _validation_set(record: dict[str, Any], folder: Path) -> DemoDataset[Any]:
         count, seed = str(spec["count"]), str(spec["seed"])
         options = ["--task", "wipe", "--count", count, "--seed", seed, "--out", str(path)]
         extra = spec.get("generate_options", "").split()
+        if "gathered_to_corner" not in _generator_settings(record)[-1]["teacher"]:
+            extra.append("--gathered-drag-to-aim")  # the lentil teacher from before the setting
         if "--followup-planner" in extra:  # a planner shipped beside this one
             at = extra.index("--followup-planner") + 1
             extra[at] = str(MODELS / extra[at])

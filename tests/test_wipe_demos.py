@@ -304,6 +304,13 @@ def test_a_fixed_axis_sign_is_recorded_only_when_on() -> None:
     ]
 
 
+def test_the_old_gathered_drag_is_recorded_by_its_absence() -> None:
+    """Sets made before ``gathered_to_corner`` existed have no such key: their teacher is False."""
+    assert WipeDemoSettings().to_dict()["teacher"]["gathered_to_corner"] is True
+    old = WipeDemoSettings(teacher=TeacherConfig(gathered_to_corner=False))
+    assert "gathered_to_corner" not in old.to_dict()["teacher"]
+
+
 def test_table_only_images_are_black_off_the_table_and_unchanged_on_it(records: list[DemoRecord]) -> None:
     settings = WipeDemoSettings(table_only=True)
     masked_maker = WipeDemoMaker(settings, dataset_calibration(settings).G)

@@ -277,6 +277,34 @@ def test_a_follow_up_drag_leaves_the_corner_pile_and_sweeps_the_heavier_of_two_f
     assert after.m2 < before.m2 - 0.02, f"m2 {before.m2:.3f} -> {after.m2:.3f} m"
 
 
+@pytest.mark.parametrize("arm", ["right", "left"])
+def test_a_pile_in_the_corner_is_pushed_into_it_not_dragged_out(arm: str) -> None:
+    """Every lentil within GATHERED_RADIUS of o, their centroid nearer o than the hand's stop:
+    the drag heads for o and the pile stays in the corner. The shipped sets' teacher
+    (``gathered_to_corner=False``) headed for the stop, behind the pile, and dragged it out."""
+    scene = random_lentil_scene(0, arm)
+    o = np.asarray(scene.corner_o)
+    inward = np.array([-1.0, -1.0 if arm == "right" else 1.0])
+    for offset in (0.02, 0.025):
+        pile = o + inward * offset + np.random.default_rng(1).normal(0.0, 0.004, (40, 2))
+        assert np.all(np.linalg.norm(pile - o, axis=1) < GATHERED_RADIUS)
+        gathered = _with_lentils(scene, pile)
+        m2 = {}
+        for to_corner in (True, False):
+            config = TeacherConfig(variability=0.0, lentil_strokes=1, gathered_to_corner=to_corner)
+            path = lentil_drag(gathered, np.random.default_rng(0), config).points
+            world = TableWorld.from_scene(gathered)
+            before = world_metrics(world).lentils
+            world.wipe(SpongePath(path, np.full(TEACHER_POINTS, 6.0)))
+            after = world_metrics(world).lentils
+            assert before is not None and after is not None
+            m2[to_corner] = (before.m2, after.m2, float(np.linalg.norm(path[-1] - o)))
+        before_m2, after_m2, end = m2[True]
+        assert after_m2 <= before_m2 + 2e-3, f"{offset}: m2 {before_m2:.3f} -> {after_m2:.3f} m"
+        assert end < 0.08  # the hand ends by the corner
+        assert m2[False][1] > before_m2 + 0.01 and m2[False][2] > 0.3  # the old teacher: out
+
+
 def test_teachers_refuse_scenes_without_their_dirt_and_bad_configs() -> None:
     with pytest.raises(SimulationError, match="marker strokes"):
         marker_wipe(random_lentil_scene(0), np.random.default_rng(0))
