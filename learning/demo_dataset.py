@@ -539,6 +539,35 @@ def _load_checked(path: Path, group: h5py.Group, name: str, demo_type: type[Demo
 # --------------------------------------------------------------------------- writer
 
 
+def _settings_differences(stored: object, given: str, limit: int = 5) -> list[str]:
+    """The settings that differ between a stored and a given settings JSON, as "key: stored X,
+    given Y" (nested keys dotted, a missing one "absent"), at most ``limit`` of them."""
+    absent = object()
+
+    def flat(value: object, prefix: str = "") -> dict[str, object]:
+        if isinstance(value, dict):
+            out: dict[str, object] = {}
+            for key, item in value.items():
+                out.update(flat(item, f"{prefix}{key}."))
+            return out
+        return {prefix[:-1]: value}
+
+    try:
+        a = flat(json.loads(str(stored))) if stored is not None else {}
+        b = flat(json.loads(given))
+    except (TypeError, ValueError):
+        return []
+    keys = sorted(k for k in a.keys() | b.keys() if a.get(k, absent) != b.get(k, absent))
+
+    def shown(value: object) -> str:
+        return "absent" if value is absent else json.dumps(value)
+
+    lines = [f"{k}: stored {shown(a.get(k, absent))}, given {shown(b.get(k, absent))}" for k in keys[:limit]]
+    if len(keys) > limit:
+        lines.append(f"{len(keys) - limit} more")
+    return lines
+
+
 class DatasetWriter(Generic[DemoT]):
     """Append demos to a set in atomic batches; resume after an interruption.
 
@@ -593,7 +622,11 @@ class DatasetWriter(Generic[DemoT]):
         self._count = 0
         self._task_parameter_dim: int | None = None
         if self.path.exists():
-            self._count = self._check_existing()
+            try:
+                self._count = self._check_existing()
+            except BaseException:
+                self.close()  # a refused resume leaves the lock free, even while its error is kept
+                raise
 
     def _check_existing(self) -> int:
         try:
@@ -603,11 +636,15 @@ class DatasetWriter(Generic[DemoT]):
         with handle:
             _check_header(self.path, handle, self.demo_type.kind)
             stored = handle.attrs.get("settings_json")
-            if stored != self.settings_json or int(handle.attrs.get("seed", -1)) != self.seed:
+            stored_seed = int(handle.attrs.get("seed", -1))
+            if stored != self.settings_json or stored_seed != self.seed:
+                differ = _settings_differences(stored, self.settings_json)
+                if stored_seed != self.seed:
+                    differ.insert(0, f"seed: stored {stored_seed}, given {self.seed}")
                 raise DatasetError(
-                    f"{self.path}: holds a set made with other settings or seed (stored seed "
-                    f"{handle.attrs.get('seed')}, settings {stored}); to resume, pass the same ones, "
-                    "or write to another path."
+                    f"{self.path}: holds a set made with other settings or seed ({'; '.join(differ)}; "
+                    f"stored seed {handle.attrs.get('seed')}, settings {stored}); to resume, pass the "
+                    "same ones, or write to another path."
                 )
             count = int(handle["data"].attrs["num_demos"])
             if count and self.demo_type is SweepDemo:

@@ -304,8 +304,13 @@ def test_resume_with_other_settings_or_a_second_writer_is_refused(tmp_path: Path
         writer.append_batch([wipe_demo(0)])
         with pytest.raises(DatasetError, match="another writer"):
             DatasetWriter(path, WipeDemo, settings=SETTINGS, seed=7)
-    with pytest.raises(DatasetError, match="other settings or seed"):
+    with pytest.raises(DatasetError, match="other settings or seed") as refused:
         DatasetWriter(path, WipeDemo, settings={**SETTINGS, "count": 13}, seed=7)
+    assert f"(count: stored {SETTINGS['count']}, given 13; stored seed 7" in str(refused.value)
+    nested = {**SETTINGS, "teacher": {"variability": 0.5}}
+    # the key that differs is named; the refused writer above, its error still held, left the lock free
+    with pytest.raises(DatasetError, match=r"teacher\.variability: stored absent, given 0\.5; stored seed"):
+        DatasetWriter(path, WipeDemo, settings=nested, seed=7)
     with pytest.raises(DatasetError, match="other settings or seed"):
         DatasetWriter(path, WipeDemo, settings=SETTINGS, seed=8)
     with DatasetWriter(path, WipeDemo, settings=SETTINGS, seed=7) as writer:
