@@ -64,8 +64,8 @@ COVERAGE_OPTIONS = "--coverage-weight 0.1"
 #: after the first. The images are table-only, as ``tableclean clean`` shows them to the planner.
 #: ``--gathered-drag-to-aim``: the shipped rounds' lentil teacher, from before
 #: ``TeacherConfig.gathered_to_corner``; it dragged lentils already nearer corner o than the hand's
-#: stop out of the corner, so their sets' follow-ups hold such drags. Kept so that the recipe makes
-#: the shipped models' sets again; a new round would drop it.
+#: stop out of the corner (one drag of rounds 1-4's sets, none of the lentil demos gmm_small trains
+#: on). Kept so that the recipe makes the shipped models' sets again; a new round would drop it.
 TEACHER_OPTIONS = (
     "--reverse-probability 0 --lentil-strokes 1 --followups 0.5 --table-only --gathered-drag-to-aim"
 )

@@ -122,7 +122,7 @@ class TeacherConfig:
             its aim (the hand's stop, :func:`lentil_drag`) heads for o (default). False is
             the teacher of the shipped data sets: it headed for the aim, which then lies
             behind the lentils, and dragged a pile in the corner out across the table (a pile
-            3 cm from o went to 27 cm).
+            whose centroid lay 3.6 cm from o ended 21 cm from it).
     """
 
     variability: float = 1.0
