@@ -135,8 +135,9 @@ def spatial_soft_argmax(feature_map: torch.Tensor) -> torch.Tensor:
     """
     batch, height, width = feature_map.shape
     probabilities = torch.softmax(feature_map.reshape(batch, -1), dim=-1).reshape(batch, height, width)
-    rows = (torch.arange(height, dtype=feature_map.dtype) - height / 2) / (height / 2)
-    cols = (torch.arange(width, dtype=feature_map.dtype) - width / 2) / (width / 2)
+    dtype, device = feature_map.dtype, feature_map.device
+    rows = (torch.arange(height, dtype=dtype, device=device) - height / 2) / (height / 2)
+    cols = (torch.arange(width, dtype=dtype, device=device) - width / 2) / (width / 2)
     x = (probabilities.sum(2) * rows).sum(1)  # marginal over rows
     y = (probabilities.sum(1) * cols).sum(1)  # marginal over columns
     return torch.stack([x, y], dim=-1)

@@ -131,8 +131,8 @@ def basis_forcing(weights: torch.Tensor, s: torch.Tensor, config: DmpConfig) -> 
     check_floating_tensor("weights", weights)
     check_floating_tensor("s", s)
     check_shape("weights", weights, ("B", "D", config.n_basis))
-    centres = torch.as_tensor(config.centres(), dtype=weights.dtype)
-    widths = torch.as_tensor(config.widths(), dtype=weights.dtype)
+    centres = torch.as_tensor(config.centres(), dtype=weights.dtype, device=weights.device)
+    widths = torch.as_tensor(config.widths(), dtype=weights.dtype, device=weights.device)
     activations = torch.softmax(-widths * (s[..., None] - centres) ** 2, dim=-1)  # (B or 1, N, n_basis)
     return activations @ weights.transpose(1, 2)
 

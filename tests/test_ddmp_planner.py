@@ -168,3 +168,18 @@ def test_plan_many_batches_the_torch_rollout_and_agrees_with_plan(planner: DdmpP
         one = planner.plan(images[i], PlanOptions(start=starts[i]))
         np.testing.assert_allclose(many.trajectory[i], one.trajectory, atol=1e-9)
         np.testing.assert_allclose(many.raw.position[i], one.raw.position, atol=1e-6)
+
+
+@pytest.mark.parametrize("arch", ["small-keypoints", "small-anchored"])
+def test_the_soft_argmax_networks_make_their_grids_on_the_inputs_device(arch: str) -> None:
+    """``train --device cuda`` moves the networks to the GPU; the soft-argmax's pixel grids must
+    follow. PyTorch's meta device stands in for CUDA here: a CPU tensor mixed in raises on both."""
+    from tableclean.learning.gmm_planner import GmmNetwork, GmmPlannerConfig
+
+    meta = torch.device("meta")
+    assert spatial_soft_argmax(torch.zeros(1, 4, 4, device=meta)).device == meta
+    ddmp = DdmpNetwork(DdmpPlannerConfig()).to(meta)
+    forcing, position = ddmp(torch.zeros(2, 3, SIZE, SIZE, device=meta), torch.zeros(480, device=meta))
+    assert forcing.device == position.device == meta
+    gmm = GmmNetwork(GmmPlannerConfig(arch=arch)).to(meta)  # type: ignore[arg-type]
+    assert gmm(gmm.prepare(torch.zeros(2, 3, 240, 320, device=meta))).device == meta

@@ -139,6 +139,8 @@ def test_torch_batch_matches_numpy_rollouts_with_own_tau_start_and_goal() -> Non
         ref = rollout(forcing[b].numpy(), x0[b].numpy(), goal[b].numpy(), float(tau), dt, cfg)
         np.testing.assert_allclose(out.x[b].numpy(), ref.x, atol=1e-12)
         np.testing.assert_allclose(out.v[b].numpy(), ref.v, atol=1e-12)
+    meta = torch.device("meta")  # stands in for CUDA: a CPU tensor mixed in raises on both
+    assert basis_forcing(weights.to(meta), s.to(meta), cfg).device == meta
 
 
 def test_torch_rollout_is_differentiable_in_the_forcing() -> None:
