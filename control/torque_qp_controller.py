@@ -453,20 +453,30 @@ class TorqueQPController:
 
     def _solve_osqp(
         self, Px: FloatArray, q: FloatArray, Ax: FloatArray, lo: FloatArray, up: FloatArray
-    ) -> tuple[bool, int, str, FloatArray]:
+    ) -> tuple[bool, int, str, FloatArray | None]:
         """Update the OSQP problem's values (its sparsity is fixed) and solve it.
 
+        OSQP refuses an update whose bounds cross (l > u) and then solves the problem it
+        had, the previous tick's: bounds beyond +-OSQP_INF, clipped there, can cross. Such
+        an update, or any other it refuses, is reported unsolved, never the old answer.
+
         Returns:
-            (solved, iterations, status text, solution x).
+            (solved, iterations, status text, solution x or None).
         """
+        lo, up = np.maximum(lo, -OSQP_INF), np.minimum(up, OSQP_INF)  # as osqp.OSQP.update clips
+        if (lo > up).any():
+            rows = np.flatnonzero(lo > up)[:5].tolist()
+            return False, 0, f"bounds beyond +-{OSQP_INF:g} cross on rows {rows}", None
         extension = self._osqp_extension
         if extension is None:
             self._solver.update(Px=Px, q=q, Ax=Ax, l=lo, u=up)
             result = self._solver.solve(raise_error=False)
             info, x = result.info, result.x
-        else:  # what osqp.OSQP.update and .solve call, in their order, with their bounds clipping
-            extension.update_data_vec(q=q, l=np.maximum(lo, -OSQP_INF), u=np.minimum(up, OSQP_INF))
-            extension.update_data_mat(P_x=Px, P_i=None, A_x=Ax, A_i=None)
+        else:  # what osqp.OSQP.update and .solve call, in their order
+            refused = extension.update_data_vec(q=q, l=lo, u=up)
+            refused = refused or extension.update_data_mat(P_x=Px, P_i=None, A_x=Ax, A_i=None)
+            if refused:
+                return False, 0, f"OSQP refused the problem data (error {refused})", None
             extension.solve()
             info, x = extension.info, extension.solution.x
         return info.status_val == _OSQP_SOLVED, int(info.iter), str(info.status), x
@@ -619,7 +629,7 @@ class TorqueQPController:
             solved, iterations, osqp_status, x_osqp = self._solve_osqp(
                 Ps.ravel()[self._P_idx], lin_s, As.ravel()[self._A_idx], lo, up
             )
-            if solved and np.isfinite(x_osqp).all():
+            if solved and x_osqp is not None and np.isfinite(x_osqp).all():
                 z = x_osqp
         if z is None and (cfg.solver == "daqp" or cfg.daqp_fallback):
             # OSQP's ADMM crawls when many torque bounds are active at once (a reference

@@ -276,6 +276,25 @@ def test_an_infeasible_qp_raises_with_its_tick(icub: ICubArmModel) -> None:
     np.testing.assert_array_equal(caught.value.q_safe, state.q)
 
 
+@pytest.mark.parametrize("lean", [True, False])
+def test_a_state_beyond_osqps_infinity_raises_rather_than_repeat_the_last_command(
+    icub: ICubArmModel, lean: bool
+) -> None:
+    """OSQP refuses an update whose bounds cross, and then solves its previous problem: a
+    velocity of 1e16 rad/s puts the dynamics rows beyond +-1e30, where clipping crosses them."""
+    controller, simulation = start_in_contact(icub, ticks=0)
+    if not lean:
+        controller._osqp_extension = None
+    state = simulation.state
+    target = ToolTarget(state.tool_position, np.zeros(3), np.zeros(3))
+    controller.compute(state.q, state.qd, state.force, target)
+    qd = state.qd.copy()
+    qd[1] = 1e16
+    with pytest.raises(InfeasibleQPError, match="cross on rows") as caught:
+        controller.compute(state.q, qd, state.force, target)
+    assert caught.value.tick == 1
+
+
 @pytest.mark.parametrize(
     "changes",
     [
