@@ -96,6 +96,11 @@ from tableclean.robots.robot_model import RobotModel
 
 FloatArray = NDArray[np.float64]
 
+#: How far a tracked motion's spring-model force may pass ``SpongeContact.force_max`` [N]
+#: (0.05 mm of squash at 1000 N/m) before the tracker refuses it: the band rows are the
+#: force linearised through the Jacobian, exact to round-off where the motion is smooth.
+FORCE_TOLERANCE = 0.05
+
 
 @dataclass(frozen=True)
 class SpongeContact:
@@ -172,6 +177,37 @@ class TrackerConfig:
     height_margin: float = 0.02
     retry_error: float = 2e-3
     retry_postures: int = 0
+
+    def __post_init__(self) -> None:
+        counts = {
+            "iterations_per_sample": (self.iterations_per_sample, 1),
+            "retry_postures": (self.retry_postures, 0),
+        }
+        for name, (count, least) in counts.items():
+            if not (isinstance(count, (int, np.integer)) and count >= least):
+                raise TrajectoryInputError(
+                    f"TrackerConfig.{name} must be an integer >= {least}; got {count!r}"
+                )
+        positive = (
+            "position_tolerance",
+            "orientation_tolerance",
+            "regularization",
+            "descent_speed",
+            "retry_error",
+        )
+        at_least_zero = ("posture_weight", "limit_margin", "approach_height", "height_margin")
+        for name in positive + at_least_zero:
+            value = getattr(self, name)
+            number = isinstance(value, (int, float, np.number)) and math.isfinite(value)
+            if not (number and (value > 0 if name in positive else value >= 0)):
+                sign = "> 0" if name in positive else ">= 0"
+                raise TrajectoryInputError(
+                    f"TrackerConfig.{name} must be a finite number {sign}; got {value!r}"
+                )
+        if self.out_of_reach not in ("clip", "refuse"):
+            raise TrajectoryInputError(
+                f"TrackerConfig.out_of_reach must be 'clip' or 'refuse'; got {self.out_of_reach!r}"
+            )
 
 
 #: The tracker settings of the closed loops (``clean``, ``sweep``, the experiments and the
@@ -494,6 +530,16 @@ class TrajectoryTracker:
         report = self._report(
             q_all, np.vstack([approach_targets, targets]), yaws, h, step, wipe_start, clip, safety
         )
+        # the band holds per QP step through the Jacobian; what the rows linearise is checked
+        # on the motion itself: a tool pressed past force_max is refused, never returned
+        peak = int(np.argmax(report.normal_forces))
+        if report.normal_forces[peak] > self.contact.force_max + FORCE_TOLERANCE:
+            raise UnsafeCommandError(
+                f"{robot.name}: sample {peak} ({'wipe' if peak >= wipe_start else 'approach or descent'}) "
+                f"presses the tool {report.normal_forces[peak]:.2f} N into the table, over the "
+                f"{self.contact.force_max:g} N bound; track the path at a shorter sample period "
+                "or a smoother path, or start with the tool above the table"
+            )
         return report._replace(tick_seconds=np.concatenate([np.zeros(len(approach)), ticks]))
 
     def _track_points(

@@ -26,7 +26,8 @@ from tableclean.control.placo_constraints import (
     placo_joint_columns,
     placo_joint_slice,
 )
-from tableclean.control.trajectory_tracker import CLOSED_LOOP_TRACKING
+from tableclean.control.tool_placement import ToolPlacer
+from tableclean.control.trajectory_tracker import CLOSED_LOOP_TRACKING, FORCE_TOLERANCE
 from tableclean.errors import (
     OutOfReachError,
     TableCleanError,
@@ -152,6 +153,7 @@ def test_a_step_the_force_band_makes_infeasible_lifts_the_sponge_instead_of_fail
     assert np.all(robot.joint_inequalities.violation(q) <= 1e-9)
     step = np.abs(np.diff(q, axis=0)) / (robot.limits.velocity * result.dt)
     assert step.max() <= 1.0 + 1e-6
+    assert result.normal_forces.max() <= tracker.contact.force_max + FORCE_TOLERANCE
 
 
 @pytest.mark.parametrize("arm", ["left", "right"])
@@ -295,23 +297,24 @@ def test_first_sample_is_the_current_configuration_and_motion_starts_at_rest() -
     assert result.t[1] == pytest.approx(0.05)
 
 
-def test_tool_height_stays_near_the_force_band_through_huge_jumps() -> None:
-    # a narrow band (5.5-6.5 N) and a path that jumps 20 cm across the table every
-    # 20 samples: the position task lags behind the jumps, the linearised height
-    # rows keep the spring force within 2 N of the band (first-order guarantee)
+def test_a_motion_pressing_past_force_max_is_refused_and_a_smooth_one_keeps_the_band() -> None:
+    # a narrow band (5.5-6.5 N) and a path that jumps 20 cm across the table every 20
+    # samples: the position task lags behind the jumps, and the height rows, the force
+    # linearised through the Jacobian, let the spring pass 6.5 N; the tracker refuses that
     robot = ROBOTS["right"]
     contact = SpongeContact(force_min=5.5, force_target=6.0, force_max=6.5)
     tracker = TrajectoryTracker(robot, contact)
     path = circle(robot)
     path[::20] = [robot.workspace.reach_x[0], robot.workspace.reach_y[1]]
-    result = tracker.track(path, -0.10, duration=10.0)
-    assert result.position_errors[result.wipe].max() > 0.05  # the jumps were not tracked exactly
-    forces = result.normal_forces[result.wipe]
-    assert forces.min() >= 5.5 - 2.0 and forces.max() <= 6.5 + 2.0
-    assert np.mean((forces >= 5.5 - 1e-2) & (forces <= 6.5 + 1e-2)) > 0.8
+    with pytest.raises(UnsafeCommandError, match=r"\(wipe\) presses the tool .* over the 6.5 N bound"):
+        tracker.track(path, -0.10, duration=10.0)
     # the same band on the smooth circle holds exactly
     smooth = tracker.track(circle(robot), -0.10, duration=10.0).normal_forces
     assert smooth[-200:].min() >= 5.5 - 1e-3 and smooth[-200:].max() <= 6.5 + 1e-3
+    # a start with the sponge 2 cm into the table (20 N) is refused, not pressed on from
+    q_in_table = ToolPlacer(robot).place([-0.30, 0.12, -0.12]).q
+    with pytest.raises(UnsafeCommandError, match=r"\(approach or descent\) presses the tool"):
+        tracker.track(circle(robot), -0.10, duration=10.0, q_start=q_in_table)
     with pytest.raises(TrajectoryInputError, match="force_min <= force_target <= force_max"):
         SpongeContact(force_target=30.0)
 
@@ -355,6 +358,22 @@ def test_bad_paths_are_refused_with_the_package_error(path: np.ndarray, match: s
 def test_table_heights_out_of_reach_are_refused(height: float) -> None:
     with pytest.raises(OutOfReachError, match="table height"):
         TRACKERS["left"].track(circle(ROBOTS["left"]), height, duration=5.0)
+
+
+@pytest.mark.parametrize(
+    ("field", "bad", "match"),
+    [
+        ("approach_height", -0.03, "approach_height must be a finite number >= 0"),
+        ("descent_speed", 0.0, "descent_speed must be a finite number > 0"),
+        ("position_tolerance", np.nan, "position_tolerance must be a finite number > 0"),
+        ("iterations_per_sample", 0, "iterations_per_sample must be an integer >= 1"),
+        ("retry_postures", 2.5, "retry_postures must be an integer >= 0"),
+        ("out_of_reach", "bogus", "out_of_reach must be 'clip' or 'refuse'"),
+    ],
+)
+def test_bad_tracker_settings_are_refused_where_they_are_made(field: str, bad: object, match: str) -> None:
+    with pytest.raises(TrajectoryInputError, match=match):
+        TrackerConfig(**{field: bad})  # type: ignore[arg-type]
 
 
 def test_timing_must_be_exactly_one_positive_value() -> None:
