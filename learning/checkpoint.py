@@ -59,11 +59,15 @@ def write_checkpoint(path: str | os.PathLike[str], payload: Mapping[str, Any]) -
     target.parent.mkdir(parents=True, exist_ok=True)
     temporary = target.parent / f".{target.name}.tmp-{os.getpid()}"
     data = {**payload, "format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION}
-    with open(temporary, "wb") as handle:
-        torch.save(data, handle)
-        handle.flush()
-        os.fsync(handle.fileno())
-    os.replace(temporary, target)
+    try:
+        with open(temporary, "wb") as handle:
+            torch.save(data, handle)
+            handle.flush()
+            os.fsync(handle.fileno())
+        os.replace(temporary, target)
+    except BaseException:
+        temporary.unlink(missing_ok=True)  # a failed write leaves the old checkpoint, nothing else
+        raise
     folder = os.open(target.parent, os.O_RDONLY)
     try:
         os.fsync(folder)

@@ -540,9 +540,21 @@ def _dataset_record(dataset: DemoDataset[Any]) -> dict[str, Any]:
 
 
 def _write_text_atomic(path: Path, text: str) -> None:
-    temporary = path.parent / f".{path.name}.tmp-{os.getpid()}"
-    temporary.write_text(text)
-    os.replace(temporary, path)
+    _replace_atomic(path, f".{path.name}.tmp-{os.getpid()}", lambda temporary: temporary.write_text(text))
+
+
+def _replace_atomic(path: Path, temporary_name: str, write: Callable[[Path], object]) -> None:
+    """``write`` a temporary file beside ``path``, flush it to disk, then put it in place; a
+    failed write removes the temporary file and leaves ``path`` as it was."""
+    temporary = path.parent / temporary_name
+    try:
+        write(temporary)
+        with open(temporary, "rb+") as handle:
+            os.fsync(handle.fileno())
+        os.replace(temporary, path)
+    except BaseException:
+        temporary.unlink(missing_ok=True)
+        raise
 
 
 def write_metrics_csv(history: Sequence[dict[str, float]], path: Path) -> None:
@@ -598,10 +610,12 @@ def plot_curves(history: Sequence[dict[str, float]], path: Path, planner: str) -
     left.legend(lines, labels, loc="upper right", fontsize=8)
     left.set_title(f"{planner} planner: training (solid) and test (dashed)")
     figure.tight_layout()
-    temporary = path.parent / f".{path.stem}.tmp-{os.getpid()}.png"
-    figure.savefig(temporary, dpi=100)
-    plt.close(figure)
-    os.replace(temporary, path)
+    try:
+        _replace_atomic(
+            path, f".{path.stem}.tmp-{os.getpid()}.png", lambda temporary: figure.savefig(temporary, dpi=100)
+        )
+    finally:
+        plt.close(figure)
 
 
 # --------------------------------------------------------------------------- the two planners

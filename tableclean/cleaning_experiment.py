@@ -31,7 +31,6 @@ to o that is.
 from __future__ import annotations
 
 import argparse
-import io
 import json
 import math
 import time
@@ -51,6 +50,7 @@ from tableclean.cleaning_pipeline import (
     PathPlanner,
     add_replan_argument,
     calibrate_scene,
+    check_table_height,
     load_planner_of_kind,
     path_overlay,
     random_table_scene,
@@ -62,7 +62,11 @@ from tableclean.scripted_baseline import ScriptedBaseline
 from tableclean.sim.scene import Distractor, TableScene
 from tableclean.sim.scene_generators import DISTRACTOR_COLORS
 from tableclean.sim.wipe_teacher import TeacherConfig, demonstrate
-from tableclean.vision.atomic_files import write_bytes_atomic, write_text_atomic
+from tableclean.vision.atomic_files import (
+    check_output_folder,
+    write_figure_atomic,
+    write_text_atomic,
+)
 from tableclean.vision.table_calibration import TableCalibration
 from tableclean.vision.virtual_camera import VIRTUAL_FRAME
 
@@ -393,16 +397,6 @@ def run_paper1(
 # --------------------------------------------------------------------------- figures
 
 
-def _save_figure(fig: Any, path: Path) -> Path:
-    from matplotlib import pyplot as plt
-
-    buffer = io.BytesIO()
-    fig.savefig(buffer, format="png", dpi=110)
-    plt.close(fig)
-    write_bytes_atomic(path, buffer.getvalue())
-    return path
-
-
 def _pyplot() -> Any:
     import matplotlib
 
@@ -448,7 +442,7 @@ def plot_repetitions(results: Paper1Results, task: str, path: Path) -> Path:
     axes[0][0].set_ylabel(_ylabel(task))
     fig.suptitle(f"paper 1 {'Fig. 7' if task == 'marker' else 'Fig. 9'}: {task}, mean +- std over scenes")
     fig.tight_layout()
-    return _save_figure(fig, path)
+    return write_figure_atomic(fig, path, dpi=110)
 
 
 def _table_crop(image: ImageU8, scene: TableScene, margin_px: int = 12) -> ImageU8:
@@ -503,7 +497,7 @@ def plot_top4(results: Paper1Results, task: str, path: Path) -> Path:
         "blue planned, green executed, orange the shipped model's teacher"
     )
     fig.tight_layout()
-    return _save_figure(fig, path)
+    return write_figure_atomic(fig, path, dpi=110)
 
 
 def plot_distractors(results: Paper1Results, path: Path) -> Path:
@@ -538,7 +532,7 @@ def plot_distractors(results: Paper1Results, path: Path) -> Path:
         ax.grid(alpha=0.3, axis="y")
     fig.suptitle("paper 1 Fig. 11: distractors")
     fig.tight_layout()
-    return _save_figure(fig, path)
+    return write_figure_atomic(fig, path, dpi=110)
 
 
 # --------------------------------------------------------------------------- report
@@ -686,6 +680,7 @@ def paper1_config_from_args(args: argparse.Namespace) -> Paper1Config:
     for height in args.heights:
         if not math.isfinite(height):
             raise TrajectoryInputError(f"table heights must be finite; got {height!r}")
+        check_table_height(height)  # all of them before the first runs
     return Paper1Config(
         scenes_per_height=1 if quick else args.scenes,
         repetitions=2 if quick else args.reps,
@@ -702,6 +697,7 @@ def paper1_config_from_args(args: argparse.Namespace) -> Paper1Config:
 def run_experiment_paper1(args: argparse.Namespace) -> int:
     """``tableclean experiment paper1``: run, write the outputs, print the table."""
     config = paper1_config_from_args(args)
+    check_output_folder(args.out)
     planner = load_planner_of_kind(args.checkpoint, "gmm", DEFAULT_GMM_CHECKPOINT)
     checkpoint = str(args.checkpoint or DEFAULT_GMM_CHECKPOINT.relative_to(DEFAULT_GMM_CHECKPOINT.parents[1]))
     results = run_paper1(config, planner, checkpoint, progress=not args.no_progress)

@@ -106,7 +106,12 @@ from tableclean.sim.segmentation_metrics import (
     compare_with_ground_truth,
 )
 from tableclean.sim.wipe_demos import robot_errors_of
-from tableclean.vision.atomic_files import write_text_atomic
+from tableclean.vision.atomic_files import (
+    check_output_file,
+    check_output_folder,
+    write_figure_atomic,
+    write_text_atomic,
+)
 from tableclean.vision.table_calibration import TableCalibration
 from tableclean.vision.virtual_camera import VIRTUAL_FRAME
 
@@ -813,10 +818,7 @@ def plot_metrics(run: CleaningRun, path: Path) -> Path:
     ax.legend()
     ax.set_title(f"{run.scene.arm} arm, h_t = {run.scene.table.height:g} m")
     fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return write_figure_atomic(fig, path)
 
 
 def write_outputs(run: CleaningRun, out: str | Path) -> list[Path]:
@@ -921,6 +923,10 @@ def run_clean(args: argparse.Namespace) -> int:
     """Run ``tableclean clean`` from parsed options; prints one line per repetition. Returns 0."""
     if args.reps < 1:
         raise TrajectoryInputError(f"--reps must be >= 1; got {args.reps}")
+    if args.out:
+        check_output_folder(args.out)
+    if args.html:
+        check_output_file(args.html, "--html")
     if args.scene:
         scene = load_table_scene(args.scene)
         source = args.scene

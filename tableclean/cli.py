@@ -65,6 +65,7 @@ from tableclean.sim.wipe_teacher import TeacherConfig
 from tableclean.sweep_experiment import add_experiment_paper2_arguments, run_experiment_paper2
 from tableclean.sweep_pipeline import add_sweep_arguments, run_sweep
 from tableclean.viewer import add_view_arguments, run_view
+from tableclean.vision.atomic_files import check_output_folder
 
 if TYPE_CHECKING:
     from tableclean.learning.ddmp_planner import DdmpPlanner
@@ -94,6 +95,7 @@ def _place_on_table(robot: RobotModel, height: float | None) -> dict[str, object
 def _demo(args: argparse.Namespace) -> int:
     if args.reps < 1:
         raise TrajectoryInputError(f"--reps must be >= 1; got {args.reps}")
+    check_output_folder(args.out)
     placements = [_place_on_table(load_robot("icub", arm), args.height) for arm in ARMS]
     placements.append(_place_on_table(load_robot("kuka"), None))
     if not args.json:
@@ -572,6 +574,7 @@ def _evaluate_planner(args: argparse.Namespace) -> int:
     from tableclean.learning.gmm_planner import GmmPlanner
     from tableclean.learning.planner import load
 
+    check_output_folder(args.out)  # the figure is written after the whole evaluation
     planner = load(args.checkpoint)
     if isinstance(planner, GmmPlanner):
         report = _evaluate_gmm(planner, DemoDataset(args.data, WipeDemo), args)
@@ -897,4 +900,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(args.run(args))
     except TableCleanError as exc:
         print(f"tableclean {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # a path the run could not read or write, found where it was used
+        where = f" {exc.filename}" if exc.filename else ""
+        print(
+            f"tableclean {args.command}: error:{where}: {exc.strerror or exc}; check the path and its "
+            "permissions",
+            file=sys.stderr,
+        )
         return 2

@@ -184,3 +184,8 @@ class ExperimentError(TableCleanError, ValueError):
 
 class ViewerError(TableCleanError):
     """The viewer could not start, draw or reach its server, or a replay does not reproduce its run."""
+
+
+class OutputPathError(TableCleanError, ValueError):
+    """An output folder or file that cannot be written: a file where a folder is asked for, a
+    folder under a file, or no permission to write there."""

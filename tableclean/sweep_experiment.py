@@ -51,7 +51,6 @@ from __future__ import annotations
 
 import argparse
 import hashlib
-import io
 import itertools
 import json
 import math
@@ -84,7 +83,11 @@ from tableclean.sweep_pipeline import (
     SweepPipeline,
     load_ddmp_planner,
 )
-from tableclean.vision.atomic_files import write_bytes_atomic, write_text_atomic
+from tableclean.vision.atomic_files import (
+    check_output_folder,
+    write_figure_atomic,
+    write_text_atomic,
+)
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -774,16 +777,6 @@ def markdown_table(report: dict[str, Any]) -> str:
 # --------------------------------------------------------------------------- figures
 
 
-def _save_figure(fig: Any, path: Path) -> Path:
-    from matplotlib import pyplot as plt
-
-    buffer = io.BytesIO()
-    fig.savefig(buffer, format="png")
-    plt.close(fig)
-    write_bytes_atomic(path, buffer.getvalue())
-    return path
-
-
 def _pan_outline(centre: FloatArray, scene: SweepScene) -> FloatArray:
     pan = scene.dustpan
     c, s = math.cos(pan.yaw), math.sin(pan.yaw)
@@ -847,7 +840,7 @@ def write_figures(result: ExperimentResult, out: Path) -> list[Path]:
             ax.set_title(f"{method}: trash start positions")
             ax.legend(fontsize=7, loc="lower left")
         fig.tight_layout()
-        paths.append(_save_figure(fig, out / "fig_start_positions.png"))
+        paths.append(write_figure_atomic(fig, out / "fig_start_positions.png"))
     goals = [c for c in ("goal_change", "goal_change_far") if c in cfg.conditions]
     if goals:  # Fig. 11
         fig, axes = plt.subplots(1, len(goals), figsize=(6.5 * len(goals), 6.5), dpi=110, squeeze=False)
@@ -867,7 +860,7 @@ def write_figures(result: ExperimentResult, out: Path) -> list[Path]:
             ax.set_title(f"{condition} (ddmp): brush paths (solid), trash paths (dashed)", fontsize=9)
             ax.legend(fontsize=7, loc="lower left")
         fig.tight_layout()
-        paths.append(_save_figure(fig, out / "fig_goal_change.png"))
+        paths.append(write_figure_atomic(fig, out / "fig_goal_change.png"))
     taus = [c for c in ("tau_0.5", "training", "tau_2") if c in cfg.conditions]
     if any(c in TAU_SCALES for c in taus):  # temporal scaling
         fig, axes = plt.subplots(3, 1, figsize=(7, 7), dpi=110, sharex=True)
@@ -886,7 +879,7 @@ def write_figures(result: ExperimentResult, out: Path) -> list[Path]:
         axes[0].set_title("temporal scaling (ddmp, trial 0): planned (solid) and executed (dashed)")
         axes[-1].set_xlabel("t [s]")
         fig.tight_layout()
-        paths.append(_save_figure(fig, out / "fig_tau.png"))
+        paths.append(write_figure_atomic(fig, out / "fig_tau.png"))
     drags = [c for c in ("hand_drag", "hand_in_image") if c in cfg.conditions]
     if drags:  # Fig. 12
         r = result.trials(drags[0], "ddmp")[0]
@@ -911,7 +904,7 @@ def write_figures(result: ExperimentResult, out: Path) -> list[Path]:
             f"(red); {'success' if r.success else 'miss'}"
         )
         fig.tight_layout()
-        paths.append(_save_figure(fig, out / "fig_disturbance.png"))
+        paths.append(write_figure_atomic(fig, out / "fig_disturbance.png"))
     fig, ax = plt.subplots(figsize=(10, 4.5), dpi=110)  # all rates
     x = np.arange(len(cfg.conditions))
     for k, method in enumerate(METHODS):
@@ -929,7 +922,7 @@ def write_figures(result: ExperimentResult, out: Path) -> list[Path]:
     ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.2), ncol=2)
     ax.grid(axis="y", alpha=0.3)
     fig.tight_layout()
-    paths.append(_save_figure(fig, out / "fig_success_rates.png"))
+    paths.append(write_figure_atomic(fig, out / "fig_success_rates.png"))
     return paths
 
 
@@ -962,16 +955,15 @@ def run_experiment_paper2(args: argparse.Namespace) -> int:
     """Run ``tableclean experiment paper2`` from parsed options; writes into ``--out``. Returns 0.
 
     Raises:
-        ExperimentError: a bad trial count or seed, or ``--out`` is a file.
+        ExperimentError: a bad trial count or seed.
+        OutputPathError: ``--out`` is not a folder this process can write in.
         CheckpointError: a missing or unusable checkpoint.
     """
     trials = args.trials if args.trials is not None else QUICK_TRIALS if args.quick else DEFAULT_TRIALS
     config = ExperimentConfig(
         trials=trials, seed=args.seed, replan_every=QUICK_REPLAN_EVERY if args.quick else DEFAULT_REPLAN_EVERY
     )
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise ExperimentError(f"--out must be a folder; {out} is a file")
+    out = check_output_folder(args.out)
     planner = load_ddmp_planner(args.checkpoint)
     checkpoint = Path(args.checkpoint) if args.checkpoint else DEFAULT_DDMP_CHECKPOINT
     from tqdm import tqdm

@@ -57,7 +57,12 @@ from tableclean.sim.scene import SweepScene, load_scene
 from tableclean.sim.scene_generators import DEFAULT_DUSTPAN, random_sweep_scene
 from tableclean.sim.sweep_rendering import project_table_points, render_sweep_image
 from tableclean.sim.sweep_teacher import SweepTeacherConfig
-from tableclean.vision.atomic_files import write_text_atomic
+from tableclean.vision.atomic_files import (
+    check_output_file,
+    check_output_folder,
+    write_figure_atomic,
+    write_text_atomic,
+)
 
 FloatArray = NDArray[np.float64]
 ImageU8 = NDArray[np.uint8]
@@ -373,10 +378,7 @@ def plot_sweep(outcome: SweepOutcome, path: Path) -> Path:
         f"tau x{outcome.tau:g}: {verdict}, {outcome.final_distance * 100:.1f} cm from the pan centre"
     )
     fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return write_figure_atomic(fig, path)
 
 
 def write_sweep_outputs(outcome: SweepOutcome, out: str | Path) -> list[Path]:
@@ -418,6 +420,10 @@ def add_sweep_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run_sweep(args: argparse.Namespace) -> int:
     """Run ``tableclean sweep`` from parsed options; prints the outcome. Returns 0."""
+    if args.out:
+        check_output_folder(args.out)
+    if args.html:
+        check_output_file(args.html, "--html")
     if args.scene:
         scene = load_sweep_scene(args.scene)
         source = args.scene

@@ -73,6 +73,7 @@ from tableclean.robots.table_workspace import TableWorkspace
 from tableclean.sim.cleaning_physics import BrushPath, SpongeConfig, TableWorld, sweep, trash_outline
 from tableclean.sim.scene import Dustpan, SweepScene, Table, TableScene, TrashObject
 from tableclean.sim.table_texture import TableTexture
+from tableclean.vision.atomic_files import check_output_file, write_text_atomic
 
 if TYPE_CHECKING:  # the pipelines import this module to show their runs
     from tableclean.cleaning_pipeline import CleaningPipeline, CleaningRun, Repetition
@@ -754,10 +755,7 @@ class Canvas:
     def write_html(self, path: str | Path) -> Path:
         """Write :meth:`static_html` to ``path`` (folders made, replaced whole); returns the path."""
         target = Path(path)
-        target.parent.mkdir(parents=True, exist_ok=True)
-        tmp = target.with_name(target.name + ".tmp")
-        tmp.write_text(self.static_html(), encoding="utf-8")
-        tmp.replace(target)
+        write_text_atomic(target, self.static_html())
         return target
 
     def start_live(self, port: int = DEFAULT_PORT) -> str:
@@ -1582,6 +1580,8 @@ def run_view(args: argparse.Namespace) -> int:
     from tableclean.sweep_pipeline import load_ddmp_planner, random_sweep_start
 
     html = args.html if args.html is not None else (None if args.live else "replay.html")
+    if html is not None:
+        check_output_file(html, "--html")
     if args.task == "sweep":
         outcome = Sweeping(random_sweep_start(args.seed), load_ddmp_planner(args.checkpoint)).run()
         replay = replay_sweep(outcome, html=html, live=args.live, port=args.port)

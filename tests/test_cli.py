@@ -62,3 +62,46 @@ def test_unreachable_height_is_a_clear_error_not_a_traceback(
 def test_bad_repetition_count_is_a_clear_error(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["demo", "--reps", "0"]) == 2
     assert "--reps must be >= 1" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["clean", "--out", "{file}"], "--out {file} is a file; give a folder"),
+        (["sweep", "--out", "{file}/sub"], "--out {file}/sub would be a folder under {file}, which is a file"),
+        (["clean", "--html", "{folder}"], "--html {folder} is a folder; give a file name"),
+        (["view", "--html", "{file}/replay.html"], "--html {file}/replay.html: its folder {file} is a file"),
+        (["demo", "--out", "{file}"], "--out {file} is a file"),
+        (["experiment", "paper1", "--quick", "--out", "{file}"], "--out {file} is a file"),
+        (["experiment", "paper1", "--heights", "-0.1", "0.5"], "table height 0.5 m is outside what the iCub"),
+        (["experiment", "paper2", "--quick", "--out", "{file}"], "--out {file} is a file"),
+        (
+            ["evaluate-planner", "--checkpoint", "models/ddmp.pt", "--data", "x.h5", "--out", "{file}"],
+            "--out {file} is a file",
+        ),
+    ],
+)
+def test_an_output_path_that_cannot_be_written_is_refused_before_the_run(
+    argv: list[str], message: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    file = tmp_path / "results.txt"
+    file.write_text("kept\n")
+    names = {"{file}": str(file), "{folder}": str(tmp_path)}
+    for key, value in names.items():
+        argv = [a.replace(key, value) for a in argv]
+        message = message.replace(key, value)
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"tableclean {argv[0]}: error: ") and message in err
+    assert file.read_text() == "kept\n" and sorted(tmp_path.iterdir()) == [file]
+
+
+def test_an_os_error_met_on_the_way_is_a_message_not_a_traceback(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    blocker = tmp_path / "blocker"
+    blocker.write_text("")
+    assert main(["calibrate", "--arm", "left", "--out", str(blocker / "calibration.json")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("tableclean calibrate: error: ") and "check the path and its permissions" in err
+    assert "Traceback" not in err

@@ -2,9 +2,13 @@
 
 from __future__ import annotations
 
+import io
 import os
 import tempfile
 from pathlib import Path
+from typing import Any
+
+from tableclean.errors import OutputPathError
 
 
 def write_text_atomic(path: Path, text: str) -> None:
@@ -30,3 +34,52 @@ def write_bytes_atomic(path: Path, data: bytes) -> None:
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise
+
+
+def check_output_folder(path: Path | str, option: str = "--out") -> Path:
+    """Check, before a long run, that ``path`` is or can be made a folder this process writes in.
+
+    Nothing is created: the nearest existing folder on the way must be writable, and no
+    file may stand where a folder is needed.
+
+    Returns:
+        ``path`` as a Path.
+
+    Raises:
+        OutputPathError: what is in the way, and the option it came from.
+    """
+    folder = Path(path)
+    existing = folder
+    while not existing.exists() and existing != existing.parent:
+        existing = existing.parent
+    if not existing.is_dir():
+        where = "is" if existing == folder else f"would be a folder under {existing}, which is"
+        raise OutputPathError(f"{option} {folder} {where} a file; give a folder")
+    if not os.access(existing, os.W_OK | os.X_OK):
+        raise OutputPathError(f"{option} {folder}: no permission to write in {existing}; give another folder")
+    return folder
+
+
+def check_output_file(path: Path | str, option: str) -> Path:
+    """Check, before a long run, that the file ``path`` can be written: not a folder, and its
+    folder :func:`check_output_folder`'s.
+
+    Raises:
+        OutputPathError: what is in the way, and the option it came from.
+    """
+    file = Path(path)
+    if file.is_dir():
+        raise OutputPathError(f"{option} {file} is a folder; give a file name")
+    check_output_folder(file.parent, f"{option} {file}: its folder")
+    return file
+
+
+def write_figure_atomic(figure: Any, path: Path, dpi: float | None = None) -> Path:
+    """Save a matplotlib figure as PNG at ``path`` atomically (:func:`write_bytes_atomic`) and close it."""
+    from matplotlib import pyplot as plt
+
+    buffer = io.BytesIO()
+    figure.savefig(buffer, format="png", dpi=dpi)
+    plt.close(figure)
+    write_bytes_atomic(path, buffer.getvalue())
+    return path
