@@ -45,7 +45,9 @@ it) before it is returned.
 placement finds, a wipe can slide into one where several joints sit on their
 bounds and the tool falls behind (the iCub's left arm at -0.15 m, near
 (-0.20, -0.05) m: 8.5 mm on a 5 mm circle). A wipe whose tool misses a sample by
-more than ``retry_error`` is tracked again with the approach placed from each of
+more than ``retry_error`` after its first ``retry_after`` seconds (there the tool
+leaves rest onto a path already at speed, and lags by what the joints' accelerations
+allow from any posture) is tracked again with the approach placed from each of
 a fixed set of seeded postures inside the limits (``retry_postures`` of them,
 :data:`CLOSED_LOOP_TRACKING` in the closed loops), in turn, until one does not
 miss; the best is returned. Such an approach must keep the tool above the
@@ -97,9 +99,11 @@ from tableclean.robots.robot_model import RobotModel
 FloatArray = NDArray[np.float64]
 
 #: How far a tracked motion's spring-model force may pass ``SpongeContact.force_max`` [N]
-#: (0.05 mm of squash at 1000 N/m) before the tracker refuses it: the band rows are the
-#: force linearised through the Jacobian, exact to round-off where the motion is smooth.
-FORCE_TOLERANCE = 0.05
+#: before the tracker refuses it: 0.5 mm of squash at 1000 N/m, 5 % of the 10 N bound. The
+#: band rows are the force linearised through the Jacobian; on the paper-1 experiment's
+#: 1590 tracked wipes that linearisation passed 10 N by 0.28 N at most, while 20 random
+#: points of the reach band 0.2 s apart, which the tool lags far behind, pressed 28 N.
+FORCE_TOLERANCE = 0.5
 
 
 @dataclass(frozen=True)
@@ -160,6 +164,7 @@ class TrackerConfig:
             accepted [m]; farther ones are refused.
         retry_error: a wipe whose tool misses a sample by more than this [m] is tracked
             again from other approach postures (module docstring).
+        retry_after: the wipe's first seconds, whose misses do not decide that [s].
         retry_postures: how many seeded postures those retries try at most; 0 tracks
             once. The closed loops use :data:`CLOSED_LOOP_TRACKING`; the demo recorder
             tracks once, as the shipped data sets were made.
@@ -176,6 +181,7 @@ class TrackerConfig:
     out_of_reach: Literal["clip", "refuse"] = "clip"
     height_margin: float = 0.02
     retry_error: float = 2e-3
+    retry_after: float = 0.1
     retry_postures: int = 0
 
     def __post_init__(self) -> None:
@@ -195,7 +201,7 @@ class TrackerConfig:
             "descent_speed",
             "retry_error",
         )
-        at_least_zero = ("posture_weight", "limit_margin", "approach_height", "height_margin")
+        at_least_zero = ("posture_weight", "limit_margin", "approach_height", "height_margin", "retry_after")
         for name in positive + at_least_zero:
             value = getattr(self, name)
             number = isinstance(value, (int, float, np.number)) and math.isfinite(value)
@@ -458,7 +464,7 @@ class TrajectoryTracker:
         worst = math.inf
         try:
             best = self._track_after(first_approach, first, above, xy, yaw, h, step, clip)
-            worst = float(best.position_errors[best.wipe].max())
+            worst = self._settled_error(best)
         except (TrackingError, UnsafeCommandError) as exc:
             if not self._retry_postures:
                 raise
@@ -476,13 +482,19 @@ class TrajectoryTracker:
                 candidate = self._track_after(approach, first, above, xy, yaw, h, step, clip)
             except (TrackingError, UnsafeCommandError, RuntimeError):
                 continue
-            error = float(candidate.position_errors[candidate.wipe].max())
+            error = self._settled_error(candidate)
             if error < worst:
                 best, worst = candidate, error
         if best is None:
             assert failure is not None
             raise failure
         return best._replace(retries=retries)
+
+    def _settled_error(self, tracked: TrackedTrajectory) -> float:
+        """The largest tool position error of the wipe after its first ``retry_after`` seconds [m]."""
+        start = tracked.wipe_start + math.ceil(self.config.retry_after / tracked.dt - 1e-9)
+        errors = tracked.position_errors[start:]
+        return float(errors.max()) if len(errors) else 0.0
 
     def _approach(
         self,

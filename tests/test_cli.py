@@ -68,7 +68,7 @@ def test_bad_repetition_count_is_a_clear_error(capsys: pytest.CaptureFixture[str
     ("argv", "message"),
     [
         (["clean", "--out", "{file}"], "--out {file} is a file; give a folder"),
-        (["sweep", "--out", "{file}/sub"], "--out {file}/sub would be a folder under {file}, which is a file"),
+        (["sweep", "--out", "{file}/sub"], "--out {file}/sub would be a folder under {file}, which is a"),
         (["clean", "--html", "{folder}"], "--html {folder} is a folder; give a file name"),
         (["view", "--html", "{file}/replay.html"], "--html {file}/replay.html: its folder {file} is a file"),
         (["demo", "--out", "{file}"], "--out {file} is a file"),

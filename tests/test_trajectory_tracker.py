@@ -114,6 +114,14 @@ def test_a_wipe_that_falls_behind_is_tracked_again_from_other_approach_postures(
     alone = TRACKERS["left"].track(middle, -0.15, duration=10.0)
     assert plain.retries == 0
     np.testing.assert_array_equal(plain.q, alone.q)
+    # so is one that lags only as it leaves rest: a 16 cm line at 16 cm/s from its first
+    # sample, 2.7 mm behind at its fifth, under 1 mm after the first 0.1 s (retry_after)
+    right = ROBOTS["right"]
+    line = np.column_stack([np.linspace(-0.42, -0.26, 100), np.full(100, 0.10)])
+    fast = TrajectoryTracker(right, config=CLOSED_LOOP_TRACKING).track(line, -0.10, duration=1.0)
+    errors = fast.position_errors[fast.wipe]
+    assert fast.retries == 0 and errors[:10].max() > 2e-3 > errors[10:].max()
+    np.testing.assert_array_equal(fast.q, TRACKERS["right"].track(line, -0.10, duration=1.0).q)
 
 
 def _idle_arm_clearance(robot: ICubArmModel, qs: np.ndarray, height: float) -> float:
@@ -299,15 +307,25 @@ def test_first_sample_is_the_current_configuration_and_motion_starts_at_rest() -
 
 def test_a_motion_pressing_past_force_max_is_refused_and_a_smooth_one_keeps_the_band() -> None:
     # a narrow band (5.5-6.5 N) and a path that jumps 20 cm across the table every 20
-    # samples: the position task lags behind the jumps, and the height rows, the force
-    # linearised through the Jacobian, let the spring pass 6.5 N; the tracker refuses that
+    # samples: the position task lags behind the jumps, the linearised height rows keep
+    # the spring force within 2 N under the band and under FORCE_TOLERANCE over it
     robot = ROBOTS["right"]
     contact = SpongeContact(force_min=5.5, force_target=6.0, force_max=6.5)
     tracker = TrajectoryTracker(robot, contact)
     path = circle(robot)
     path[::20] = [robot.workspace.reach_x[0], robot.workspace.reach_y[1]]
-    with pytest.raises(UnsafeCommandError, match=r"\(wipe\) presses the tool .* over the 6.5 N bound"):
-        tracker.track(path, -0.10, duration=10.0)
+    result = tracker.track(path, -0.10, duration=10.0)
+    assert result.position_errors[result.wipe].max() > 0.05  # the jumps were not tracked exactly
+    forces = result.normal_forces[result.wipe]
+    assert forces.min() >= 5.5 - 2.0 and forces.max() <= 6.5 + FORCE_TOLERANCE
+    assert np.mean((forces >= 5.5 - 1e-2) & (forces <= 6.5 + 1e-2)) > 0.8
+    # 20 random points of the reach band 0.2 s apart: the tool lags far behind, the rows'
+    # linearisation no longer holds, and the spring reaches 28 N; the tracker refuses that
+    rng = np.random.default_rng(0)
+    ws = robot.workspace
+    scattered = np.column_stack([rng.uniform(*ws.reach_x, 20), rng.uniform(*ws.reach_y, 20)])
+    with pytest.raises(UnsafeCommandError, match=r"\(wipe\) presses the tool .* over the 10 N bound"):
+        TRACKERS["right"].track(scattered, -0.10, dt=0.2)
     # the same band on the smooth circle holds exactly
     smooth = tracker.track(circle(robot), -0.10, duration=10.0).normal_forces
     assert smooth[-200:].min() >= 5.5 - 1e-3 and smooth[-200:].max() <= 6.5 + 1e-3
