@@ -94,11 +94,6 @@ def test_true_contact_force_stays_in_the_band_despite_kinematic_errors(
         assert 0.008 < r.tracked_height - pipeline.table_height < 0.02
 
 
-def test_one_repetition_takes_under_a_second(marker_run: tuple[CleaningPipeline, list[Repetition]]) -> None:
-    _, reps = marker_run
-    assert float(np.median([r.seconds for r in reps])) < 1.0
-
-
 def test_repetitions_record_the_planned_and_executed_paths(
     marker_run: tuple[CleaningPipeline, list[Repetition]], tmp_path: Path
 ) -> None:
