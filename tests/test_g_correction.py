@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 import pytest
 
@@ -32,6 +33,21 @@ def test_least_squares_g_from_many_noisy_markers() -> None:
     grid = markers(50, seed=9)
     assert np.abs(apply_homography(fit.G, grid) - apply_homography(G_TRUE, grid)).max() < 0.5
     assert fit.mean_after < 0.35
+
+
+def test_the_g_of_noisy_markers_with_outliers_is_opencvs_least_squares_on_the_inliers() -> None:
+    rng = np.random.default_rng(1)
+    src = rng.uniform([40, 80], [280, 200], (12, 2))
+    dst = apply_homography(G_TRUE, src) + rng.normal(0, 0.3, src.shape)
+    dst[2] += 20.0
+    dst[7] -= 15.0
+    fit = fit_g_correction(src, dst)
+    assert fit.inliers.tolist() == [i not in (2, 7) for i in range(12)]
+    reference, _ = cv2.findHomography(src[fit.inliers], dst[fit.inliers], 0)  # least squares, then LM
+    np.testing.assert_allclose(fit.G, reference / reference[2, 2], atol=1e-4)
+    ours = np.sum((apply_homography(fit.G, src[fit.inliers]) - dst[fit.inliers]) ** 2)
+    theirs = np.sum((apply_homography(reference, src[fit.inliers]) - dst[fit.inliers]) ** 2)
+    assert ours <= theirs * (1 + 1e-6)
 
 
 def test_a_misplaced_marker_is_rejected_as_an_outlier() -> None:

@@ -62,6 +62,8 @@ def test_table_to_robot_pixel_to_virtual_pixel_to_table_is_exact(arm: str) -> No
             T = robot.camera_pose(q)
             pc = (np.column_stack([xy, np.full(len(xy), height)]) - T[:3, 3]) @ T[:3, :3]
             pixels = camera.project(pc)
+            opencv, _ = cv2.projectPoints(pc, np.zeros(3), np.zeros(3), camera.K, camera.dist_coeffs)
+            np.testing.assert_allclose(pixels, opencv.reshape(-1, 2), atol=1e-9)  # the lens is OpenCV's
             inside = (pixels[:, 0] >= 0) & (pixels[:, 0] <= 319) & (pixels[:, 1] >= 0) & (pixels[:, 1] <= 239)
             assert inside.sum() > 20
             virtual = vc.robot_pixels_to_virtual(pixels[inside], q)
@@ -94,6 +96,32 @@ def test_warp_moves_a_robot_image_dot_to_its_table_position(left: ICubArmModel) 
     rounding = vc.robot_pixels_to_virtual([[round(u), round(v)]], q)[0]
     assert np.linalg.norm(centroid - rounding) < 0.5
     assert np.linalg.norm(centroid - VIRTUAL_FRAME.table_to_pixels(target[0])) < 1.5
+
+
+def test_warp_with_a_correction_is_opencvs_undistort_then_warp_perspective_by_g_h(
+    left: ICubArmModel,
+) -> None:
+    """One remap does what OpenCV does in two steps: cv2.undistort, then cv2.warpPerspective
+    by G H(q). Inside both images they differ by the second interpolation only."""
+    camera = PinholeCamera()
+    G = np.array([[1.01, 0.005, -1.0], [-0.004, 0.99, 2.0], [1e-5, -2e-5, 1.0]])
+    vc = VirtualCamera(left, camera, -0.10, G=G)
+    q = left.neutral()
+    q[:3] = np.array([10, 2, -5]) * DEG
+    noise = np.random.default_rng(0).integers(0, 255, (240, 320), dtype=np.uint8)
+    image = cv2.GaussianBlur(noise, (0, 0), 2.0)
+    ours = vc.warp(image, q).astype(float)
+    undistorted = cv2.undistort(image, camera.K, camera.dist_coeffs)
+    GH = vc.H_virtual_robotcam(q)
+    np.testing.assert_allclose(
+        normalized(GH), normalized(G @ VirtualCamera(left, camera, -0.10).H_virtual_robotcam(q))
+    )
+    opencv = cv2.warpPerspective(undistorted, GH, (320, 240), flags=cv2.INTER_LINEAR).astype(float)
+    both = vc.remap_maps(q).valid & (opencv > 0)
+    inner = cv2.erode(both.astype(np.uint8), np.ones((9, 9), np.uint8)).astype(bool)  # off the borders
+    assert inner.sum() > 10_000
+    difference = np.abs(ours - opencv)[inner]
+    assert difference.mean() < 0.5 and difference.max() <= 3.0
 
 
 def test_a_posture_without_the_table_in_view_is_a_clear_error() -> None:
