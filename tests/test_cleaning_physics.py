@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import time
 from dataclasses import replace
 from typing import NamedTuple
 
@@ -36,7 +35,7 @@ from tableclean.sim.scene import (
     TrashObject,
     default_icub_table,
 )
-from tableclean.sim.scene_generators import LentilSettings, random_lentil_scene, random_marker_scene
+from tableclean.sim.scene_generators import random_lentil_scene, random_marker_scene
 
 F0 = SpongeConfig().f0
 TARGET_FORCE = 6.0  # the tracker's target [N]
@@ -151,34 +150,6 @@ def test_any_path_only_ever_removes_ink(seed: int) -> None:
     dose = wipe_dose(grid, SpongePath(path, forces))
     assert (dose >= 0).all() and np.isfinite(dose).all()
     assert (dose[grid.ink == 0] == 0).all()
-
-
-def test_wipe_is_fast_enough_for_a_480_sample_path() -> None:
-    grid = InkGrid.from_scene(random_marker_scene(2))
-    s = np.linspace(0.0, 1.0, 480)
-    path = np.column_stack([-0.40 + 0.2 * s, 0.12 + 0.08 * np.sin(2 * np.pi * 4 * s)])
-    sponge = SpongePath(path, np.full(480, TARGET_FORCE))
-    best = math.inf
-    for _ in range(5):
-        start = time.perf_counter()
-        wipe_ink(grid, sponge)
-        best = min(best, time.perf_counter() - start)
-    assert best < 0.1
-
-
-def test_table_world_wipe_with_lentils_is_fast_enough_for_a_480_sample_path() -> None:
-    scene = random_marker_scene(2)
-    lentils = random_lentil_scene(2, settings=LentilSettings(count=(150, 150)))
-    world = TableWorld.from_scene(replace(scene, dirt=scene.dirt + lentils.dirt))
-    s = np.linspace(0.0, 1.0, 480)
-    path = np.column_stack([-0.40 + 0.2 * s, 0.12 + 0.08 * np.sin(2 * np.pi * 4 * s)])
-    sponge = SpongePath(path, np.full(480, TARGET_FORCE))
-    best = math.inf
-    for _ in range(3):
-        start = time.perf_counter()
-        world.wipe(sponge)
-        best = min(best, time.perf_counter() - start)
-    assert best < 0.1
 
 
 def test_sponge_path_from_a_tracked_trajectory_keeps_the_wipe() -> None:

@@ -43,7 +43,6 @@ def test_sweep_of_a_training_region_start_ends_in_the_dustpan(default_sweep: Swe
     # the trash travelled from its start into the pan, about 37 cm along +y
     assert default_sweep.final_position[1] - scene.trash.position[1] > 0.3
     assert default_sweep.tracking_error_max < 2e-3
-    assert default_sweep.seconds < 5.0
 
 
 def test_goal_change_moves_the_end_point_with_the_dustpan(

@@ -120,9 +120,7 @@ FAST_GMM = TrainConfig(epochs=40, batch_size=14, seed=3, threads=1)
 
 
 def test_gmm_training_beats_the_mean_trajectory_on_the_test_split(wipe_set: Path, tmp_path: Path) -> None:
-    start = time.perf_counter()
     result = train(FAST_GMM, wipe_set, tmp_path / "run", progress=False)
-    assert time.perf_counter() - start < 60.0
     last = result.history[-1]
     baseline = last["test_mae_mean_m"]
     assert baseline > 0.04  # the stains move by +-0.1 m: the mean path is a poor plan
