@@ -109,7 +109,7 @@ def test_warp_with_a_correction_is_opencvs_undistort_then_warp_perspective_by_g_
     q = left.neutral()
     q[:3] = np.array([10, 2, -5]) * DEG
     noise = np.random.default_rng(0).integers(0, 255, (240, 320), dtype=np.uint8)
-    image = cv2.GaussianBlur(noise, (0, 0), 2.0)
+    image = np.asarray(cv2.GaussianBlur(noise, (0, 0), 2.0), dtype=np.uint8)
     ours = vc.warp(image, q).astype(float)
     undistorted = cv2.undistort(image, camera.K, camera.dist_coeffs)
     GH = vc.H_virtual_robotcam(q)
