@@ -178,8 +178,8 @@ class GenerationError(TableCleanError):
 
 
 class ExperimentError(TableCleanError, ValueError):
-    """An experiment run that cannot start: a trial count out of range, an unknown condition,
-    or an output path that is not a folder."""
+    """An experiment run that cannot start: a trial count out of range or an unknown condition
+    (an output path that is not a folder is an :class:`OutputPathError`)."""
 
 
 class ViewerError(TableCleanError):

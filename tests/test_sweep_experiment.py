@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from tableclean.errors import CheckpointError, ExperimentError
+from tableclean.errors import CheckpointError, ExperimentError, OutputPathError
 from tableclean.learning.planner import Planner
 from tableclean.sim.cleaning_physics import BrushPath, sweep, trash_outline
 from tableclean.sim.scene import SweepScene, TrashObject
@@ -134,7 +134,7 @@ def test_a_missing_checkpoint_is_refused_before_any_sweep(tmp_path: Path) -> Non
 def test_an_out_path_that_is_a_file_is_refused(tmp_path: Path) -> None:
     target = tmp_path / "file"
     target.write_text("x")
-    with pytest.raises(ExperimentError, match="folder"):
+    with pytest.raises(OutputPathError, match="is a file; give a folder"):
         run_experiment_paper2(_args("--quick", "--out", str(target)))
 
 
