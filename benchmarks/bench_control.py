@@ -12,8 +12,11 @@
   contact-force variables (OSQP, one workspace), in closed loop on the contact
   simulation.
 - ``track_200_ms``: the whole ``TrajectoryTracker.track`` call for the wipe,
-  approach included; ``ipopt_200_ms``: the offline casadi/IPOPT solve of the
-  same 200 samples, for reference.
+  approach included, ending at the wipe's last sample (``stop=False``, the control
+  issue's target); ``track_200_stop_home_ms``: the same with the lift off the table, the
+  braking to rest and the motion home (``q_end``), as the closed loops track;
+  ``ipopt_200_ms``: the offline casadi/IPOPT solve of the same 200 samples, for
+  reference.
 
     python benchmarks/bench_control.py
 """
@@ -76,11 +79,14 @@ def main() -> None:
     tracker = TrajectoryTracker(robot)
     path = zigzag(robot)
     tracker.track(path, HEIGHT, duration=DURATION)  # warm up
-    runs = []
+    runs, runs_stop = [], []
     for _ in range(5):
         t0 = time.perf_counter()
-        result = tracker.track(path, HEIGHT, duration=DURATION)
+        result = tracker.track(path, HEIGHT, duration=DURATION, stop=False)  # approach, descent, wipe
         runs.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        tracker.track(path, HEIGHT, duration=DURATION, q_end=robot.neutral())  # + lift, rest, home
+        runs_stop.append(time.perf_counter() - t0)
     wipe = result.wipe
     ik_tick = float(np.median(result.tick_seconds[wipe]))
     pink_tick = float(
@@ -98,6 +104,7 @@ def main() -> None:
                 "ik_speedup_vs_pink": round(pink_tick / ik_tick, 2),
                 "force_qp_tick_us": round(force_tick, 1),
                 "track_200_ms": round(float(np.median(runs)) * 1e3, 2),
+                "track_200_stop_home_ms": round(float(np.median(runs_stop)) * 1e3, 2),
                 "ipopt_200_ms": round(offline.solve_seconds * 1e3, 1),
                 "ipopt_status": offline.status,
                 "tracking_error_median_mm": round(float(np.median(result.position_errors[wipe])) * 1e3, 4),

@@ -53,7 +53,13 @@ class SafetyReport(NamedTuple):
 
 
 def check_joint_trajectory(
-    robot: RobotModel, q: ArrayLike, dt: float, q_current: ArrayLike, *, start_at_rest: bool = True
+    robot: RobotModel,
+    q: ArrayLike,
+    dt: float,
+    q_current: ArrayLike,
+    *,
+    start_at_rest: bool = True,
+    end_at_rest: bool = False,
 ) -> SafetyReport:
     """Refuse a joint trajectory that is not safe to command at the rate 1 / dt.
 
@@ -61,7 +67,7 @@ def check_joint_trajectory(
     configuration; every sample inside the position limits and the joint
     inequalities; every step within v_max * dt (joint velocity); every change
     of step within a_max * dt^2 (joint acceleration, from rest if
-    ``start_at_rest``).
+    ``start_at_rest``, and into rest after the last sample if ``end_at_rest``).
 
     Args:
         robot: the robot model, with its limits.
@@ -69,6 +75,9 @@ def check_joint_trajectory(
         dt: sample period [s].
         q_current: (n,) the robot's configuration now [rad].
         start_at_rest: the robot is at rest at q_current.
+        end_at_rest: the robot must be able to stop at the last sample: the zero step after
+            it is within a_max * dt^2 of the last step. A trajectory that ends in motion asks
+            the joints to stop at once when the commands run out.
 
     Returns:
         the margins measured.
@@ -104,8 +113,11 @@ def check_joint_trajectory(
         k, row = np.argwhere(inequality > POSITION_TOLERANCE)[0]
         raise UnsafeCommandError(f"sample {k} violates {robot.joint_inequalities.names[row]}")
 
-    # at rest, the step into sample 0 is a zero step, so the first move is an acceleration too
-    steps = np.diff(np.concatenate([current[None, :], traj]) if start_at_rest else traj, axis=0)
+    # at rest, the step into sample 0 is a zero step, so the first move is an acceleration too;
+    # ending at rest, the step after the last sample is a zero step
+    padded = [current[None, :]] if start_at_rest else []
+    padded += [traj] + ([traj[-1:]] if end_at_rest else [])
+    steps = np.diff(np.concatenate(padded), axis=0)
     velocity_ratio = np.abs(steps) / (robot.limits.velocity * dt) if len(steps) else np.zeros((1, n))
     if velocity_ratio.max() > 1.0 + RATE_TOLERANCE:
         k, j = np.unravel_index(int(np.argmax(velocity_ratio)), velocity_ratio.shape)
@@ -117,6 +129,13 @@ def check_joint_trajectory(
     peak_accel = float(accel_ratio.max()) if accel_ratio.size else 0.0
     if peak_accel > 1.0 + RATE_TOLERANCE:
         k, j = np.unravel_index(int(np.argmax(accel_ratio)), accel_ratio.shape)
+        if end_at_rest and k == accel_ratio.shape[0] - 1:
+            raise UnsafeCommandError(
+                f"the trajectory does not end at rest: {robot.joint_names[j]} moves "
+                f"{steps[k, j] / dt:.4f} rad/s at its last sample, and stopping there takes "
+                f"{accel_ratio[k, j]:.2f} x its acceleration limit {robot.limits.acceleration[j]:.1f} "
+                "rad/s^2; end it with a motion that brakes to rest"
+            )
         raise UnsafeCommandError(
             f"sample {k + 1} of {robot.joint_names[j]} accelerates at {accel_ratio[k, j]:.2f} x its limit "
             f"{robot.limits.acceleration[j]:.1f} rad/s^2 at dt = {dt} s"

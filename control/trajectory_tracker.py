@@ -36,8 +36,16 @@ clearance check has the last word.
 
 The motion starts at the current configuration: a minimum-jerk joint motion to
 a point ``approach_height`` above the first sample, a straight descent, then the
-wipe. The result passes :func:`~tableclean.control.command_safety.check_joint_trajectory`
-and :func:`~tableclean.control.command_safety.check_table_clearance` (the robot's clearance
+wipe. It ends at rest (``stop``, the default): the tool lifts ``approach_height``
+straight up from the last sample, at the descent's speed and still tracked by the QP,
+and the arm brakes to rest there; with ``q_end`` a minimum-jerk joint motion then takes
+it to that configuration (the closed loops' home posture), with the tool kept above the
+lifted height. A path need not end at rest: a GMR path ends at a few cm/s, and the
+joints cannot stop in one sample. The lift's first samples still press the table, with
+a falling force (the band's upper height bound is off, its lower one, f_max, stays on).
+The result passes :func:`~tableclean.control.command_safety.check_joint_trajectory`
+(ending at rest with ``stop``) and
+:func:`~tableclean.control.command_safety.check_table_clearance` (the robot's clearance
 frames, the iCub's idle arm, stay 5 cm or more above the table top wherever they pass over
 it) before it is returned.
 
@@ -104,6 +112,26 @@ FloatArray = NDArray[np.float64]
 #: 1590 tracked wipes that linearisation passed 10 N by 0.28 N at most, while 20 random
 #: points of the reach band 0.2 s apart, which the tool lags far behind, pressed 28 N.
 FORCE_TOLERANCE = 0.5
+#: Longest the arm may take to brake to rest after the lift [s].
+SETTLE_TIME = 1.0
+#: The arm counts as at rest when no joint steps more than this share of a_max dt^2: it can
+#: stop at the next sample within its acceleration limit, with room for round-off.
+SETTLE_FRACTION = 0.9
+#: How far below the lifted tool the motion to ``q_end`` may take it [m].
+RETURN_DIP = 1e-3
+
+
+def _phase(sample: int, wipe_start: int, wipe_end: int) -> str:
+    if sample < wipe_start:
+        return "approach or descent"
+    return "wipe" if sample < wipe_end else "lift or motion home"
+
+
+class _Ending(NamedTuple):
+    """How a tracked motion ends: ``stop`` lifts and brakes to rest, then it goes to ``q_end``."""
+
+    stop: bool
+    q_end: FloatArray | None
 
 
 @dataclass(frozen=True)
@@ -241,6 +269,9 @@ class TrackedTrajectory(NamedTuple):
         q: (M, n) joint values [rad]; q[0] is the configuration the motion starts from.
         dt: sample period [s].
         wipe_start: index of the first wipe sample; before it, approach and descent.
+        wipe_end: index after the last wipe sample; from it, the lift (if the motion stops).
+        lift_end: index after the lift and the braking to rest; from it, the motion to
+            ``q_end`` (if one was given). Equal to ``wipe_end`` for a motion that does not stop.
         target_positions: (M, 3) commanded tool positions [m] (root frame).
         tool_positions: (M, 3) tool positions reached, forward kinematics of q [m].
         position_errors: (M,) distance between the two [m].
@@ -259,6 +290,8 @@ class TrackedTrajectory(NamedTuple):
     q: FloatArray
     dt: float
     wipe_start: int
+    wipe_end: int
+    lift_end: int
     target_positions: FloatArray
     tool_positions: FloatArray
     position_errors: FloatArray
@@ -273,7 +306,18 @@ class TrackedTrajectory(NamedTuple):
     @property
     def wipe(self) -> slice:
         """The samples of the wipe itself, for metrics."""
-        return slice(self.wipe_start, len(self.t))
+        return slice(self.wipe_start, self.wipe_end)
+
+    @property
+    def lift(self) -> slice:
+        """The lift off the wipe's last sample and the braking to rest."""
+        return slice(self.wipe_end, self.lift_end)
+
+    @property
+    def on_table(self) -> slice:
+        """The wipe and the lift: every sample after the descent that may touch the table,
+        what the cleaning physics and the pushes execute."""
+        return slice(self.wipe_start, self.lift_end)
 
 
 def minimum_jerk(q_from: FloatArray, q_to: FloatArray, robot: RobotModel, dt: float) -> FloatArray:
@@ -428,6 +472,8 @@ class TrajectoryTracker:
         duration: float | None = None,
         dt: float | None = None,
         q_start: ArrayLike | None = None,
+        stop: bool = True,
+        q_end: ArrayLike | None = None,
     ) -> TrackedTrajectory:
         """Track a table path from the current configuration.
 
@@ -439,21 +485,31 @@ class TrajectoryTracker:
             dt: the sample period [s].
             q_start: (n,) the robot's configuration now [rad], inside the limits;
                 default the neutral configuration.
+            stop: lift the tool off the last sample and brake to rest (module docstring);
+                False ends the motion at the last wipe sample, in motion (the demo
+                recorder's demonstrations, as the shipped data sets were made).
+            q_end: (n,) a configuration to go to at rest after the lift [rad]; needs ``stop``.
 
         Returns:
-            the safe joint trajectory at period dt: approach, descent, then the wipe.
+            the safe joint trajectory at period dt: approach, descent, the wipe, then the lift
+            and the motion to ``q_end``.
 
         Raises:
             TrajectoryInputError: bad shape, non-finite values, fewer than 2 samples, bad timing.
             OutOfReachError: a table height out of reach, or points out of reach with ``refuse``.
             TrackingError: the QP became infeasible; carries the tick and the last safe q.
-            UnsafeCommandError: the result failed the safety check (never returned).
+            UnsafeCommandError: the result failed the safety check (never returned), or the
+                motion to ``q_end`` would bring the tool down toward the table.
         """
         robot, cfg = self.robot, self.config
         xy, yaw, clip = self._checked_path(path)
         h = self._checked_height(table_height)
         step = self._checked_dt(len(xy), duration, dt)
         q0 = robot.check_q(robot.neutral() if q_start is None else q_start, name="q_start")
+        if q_end is not None and not stop:
+            raise TrajectoryInputError("q_end needs stop=True: the motion goes there from rest")
+        end = None if q_end is None else robot.check_q(q_end, name="q_end")
+        ending = _Ending(stop, end)
         z_contact = self.contact.target_height(h)
         first = np.array([xy[0, 0], xy[0, 1], z_contact])
         above = first + np.array([0.0, 0.0, cfg.approach_height])
@@ -463,7 +519,7 @@ class TrajectoryTracker:
         failure: TrackingError | UnsafeCommandError | None = None
         worst = math.inf
         try:
-            best = self._track_after(first_approach, first, above, xy, yaw, h, step, clip)
+            best = self._track_after(first_approach, first, above, xy, yaw, h, step, clip, ending)
             worst = self._settled_error(best)
         except (TrackingError, UnsafeCommandError) as exc:
             if not self._retry_postures:
@@ -479,7 +535,7 @@ class TrajectoryTracker:
                 lowest = min(robot.tool_pose(q)[2, 3] for q in approach)
                 if lowest < above[2] - 1e-3:  # it would swing the tool down toward the table
                     continue
-                candidate = self._track_after(approach, first, above, xy, yaw, h, step, clip)
+                candidate = self._track_after(approach, first, above, xy, yaw, h, step, clip, ending)
             except (TrackingError, UnsafeCommandError, RuntimeError):
                 continue
             error = self._settled_error(candidate)
@@ -493,7 +549,7 @@ class TrajectoryTracker:
     def _settled_error(self, tracked: TrackedTrajectory) -> float:
         """The largest tool position error of the wipe after its first ``retry_after`` seconds [m]."""
         start = tracked.wipe_start + math.ceil(self.config.retry_after / tracked.dt - 1e-9)
-        errors = tracked.position_errors[start:]
+        errors = tracked.position_errors[start : tracked.wipe_end]
         return float(errors.max()) if len(errors) else 0.0
 
     def _approach(
@@ -520,9 +576,10 @@ class TrajectoryTracker:
         h: float,
         step: float,
         clip: ClipReport,
+        ending: _Ending,
     ) -> TrackedTrajectory:
         """The descent from ``above`` (where ``approach`` ends) to ``first``, the first
-        sample at the contact height, and the wipe, checked and reported."""
+        sample at the contact height, the wipe, and the ending, checked and reported."""
         robot, cfg = self.robot, self.config
         q0 = approach[0]
         z_contact = first[2]
@@ -530,29 +587,60 @@ class TrajectoryTracker:
         s = np.linspace(0.0, 1.0, n_descent + 1)[1:, None]
         s = 10 * s**3 - 15 * s**4 + 6 * s**5
         descent = above + s * (first - above)
-        targets = np.vstack([descent, np.column_stack([xy, np.full(len(xy), z_contact)])])
-        yaws = None if yaw is None else np.concatenate([np.full(n_descent, yaw[0]), yaw])
+        last = np.array([xy[-1, 0], xy[-1, 1], z_contact])
+        lift = last + s * np.array([0.0, 0.0, cfg.approach_height]) if ending.stop else np.zeros((0, 3))
+        targets = np.vstack([descent, np.column_stack([xy, np.full(len(xy), z_contact)]), lift])
+        yaws = None
+        if yaw is not None:  # the descent keeps the first yaw, the lift the last
+            yaws = np.concatenate([np.full(n_descent, yaw[0]), yaw, np.full(len(lift), yaw[-1])])
         wipe_start = len(approach) + n_descent
+        wipe_end = wipe_start + len(xy)
 
-        q_tracked, ticks = self._track_points(approach, targets, yaws, h, step, n_descent)
+        q_tracked, ticks = self._track_points(
+            approach, targets, yaws, h, step, n_descent, n_descent + len(xy), settle=ending.stop
+        )
+        n_settle = len(q_tracked) - len(targets)  # the samples that brake to rest at the top
+        targets = np.vstack([targets, np.repeat(targets[-1:], n_settle, axis=0)])
+        if yaws is not None:
+            yaws = np.concatenate([yaws, np.full(n_settle, yaws[-1])])
+        lift_end = len(approach) + len(q_tracked)
         q_all = np.vstack([approach, q_tracked])
+        if ending.q_end is not None:
+            q_all = np.vstack([q_all, minimum_jerk(q_all[-1], ending.q_end, robot, step)[1:]])
         approach_targets = np.array([robot.tool_pose(q)[:3, 3] for q in approach])
-        safety = check_joint_trajectory(robot, q_all, step, q0)
+        return_targets = np.array([robot.tool_pose(q)[:3, 3] for q in q_all[lift_end:]]).reshape(-1, 3)
+        safety = check_joint_trajectory(robot, q_all, step, q0, end_at_rest=ending.stop)
         safety = safety._replace(min_table_clearance=check_table_clearance(robot, q_all, h))
+        if len(return_targets):
+            lowest = int(np.argmin(return_targets[:, 2]))
+            if return_targets[lowest, 2] < targets[-1, 2] - RETURN_DIP:
+                raise UnsafeCommandError(
+                    f"{robot.name}: the motion to q_end takes the tool down to "
+                    f"{return_targets[lowest, 2] - h:.3f} m above the table at sample {lift_end + lowest}, "
+                    f"below the lift's {targets[-1, 2] - h:.3f} m; give a q_end with the tool higher"
+                )
         report = self._report(
-            q_all, np.vstack([approach_targets, targets]), yaws, h, step, wipe_start, clip, safety
+            q_all,
+            np.vstack([approach_targets, targets, return_targets]),
+            yaws,
+            h,
+            step,
+            (wipe_start, wipe_end, lift_end),
+            clip,
+            safety,
         )
         # the band holds per QP step through the Jacobian; what the rows linearise is checked
         # on the motion itself: a tool pressed past force_max is refused, never returned
         peak = int(np.argmax(report.normal_forces))
         if report.normal_forces[peak] > self.contact.force_max + FORCE_TOLERANCE:
             raise UnsafeCommandError(
-                f"{robot.name}: sample {peak} ({'wipe' if peak >= wipe_start else 'approach or descent'}) "
+                f"{robot.name}: sample {peak} ({_phase(peak, wipe_start, wipe_end)}) "
                 f"presses the tool {report.normal_forces[peak]:.2f} N into the table, over the "
                 f"{self.contact.force_max:g} N bound; track the path at a shorter sample period "
                 "or a smoother path, or start with the tool above the table"
             )
-        return report._replace(tick_seconds=np.concatenate([np.zeros(len(approach)), ticks]))
+        tick_seconds = np.concatenate([np.zeros(len(approach)), ticks, np.zeros(len(q_all) - lift_end)])
+        return report._replace(tick_seconds=tick_seconds)
 
     def _track_points(
         self,
@@ -562,11 +650,22 @@ class TrajectoryTracker:
         table_height: float,
         dt: float,
         n_descent: int,
+        n_band_end: int,
+        settle: bool = False,
     ) -> tuple[FloatArray, FloatArray]:
         """QP tracking of (K, 3) targets after the approach.
 
+        The force band is whole on targets n_descent to n_band_end - 1 (the wipe); before
+        and after, only its bound on the largest force is on. With ``settle`` the last target
+        is held after them until the arm can stop at once: no joint's step is more than
+        a_max dt^2 (at most :data:`SETTLE_TIME`).
+
         Returns:
-            (K, n) joint values [rad] and (K,) wall time of each sample's QP steps [s].
+            (K', n) joint values [rad] and (K',) wall time of each sample's QP steps [s];
+            K' = K, or K plus the samples that brought the arm to rest.
+
+        Raises:
+            TrackingError: a QP step failed, or the arm did not come to rest.
         """
         robot, cfg = self.robot, self.config
         v_step = robot.limits.velocity * dt
@@ -582,14 +681,19 @@ class TrajectoryTracker:
         bounds = np.concatenate([self._hi, -self._lo])  # [I; -I] q <= bounds
         cos_tolerance = math.cos(cfg.orientation_tolerance)
         tolerance_sq = cfg.position_tolerance**2
-        out = np.empty((len(targets), robot.nq))
-        ticks = np.empty(len(targets))
+        n_hold = math.ceil(SETTLE_TIME / dt) if settle else 0
+        out = np.empty((len(targets) + n_hold, robot.nq))
+        ticks = np.empty(len(targets) + n_hold)
         # per-sample buffers, written in place: a tick's vectors are short, and numpy's
         # per-call cost is then mostly the new arrays
         n = robot.nq
         signed_q, step_cap, box_b = np.empty(2 * n), np.empty(2 * n), np.empty(2 * n)
         row_b = np.empty(len(rows.b))
-        for k, target in enumerate(targets):
+        at_rest = False
+        for k in range(len(targets) + n_hold):
+            if k >= len(targets) and at_rest:
+                return out[:k], ticks[:k]
+            target = targets[min(k, len(targets) - 1)]
             tick_start = time.perf_counter()
             # the whole step of this sample: velocity and acceleration at the commanded
             # rate, and slow enough to stop before a joint limit (braking_step)
@@ -618,8 +722,8 @@ class TrajectoryTracker:
                 self._clearance.update(table_height, a_step)
             self._position.target_world = target
             tx, ty, tz = float(target[0]), float(target[1]), float(target[2])
-            z_top = z_hi if k >= n_descent else math.inf
-            R_fixed = None if yaws is None else yaw_rotation(float(yaws[k]))
+            z_top = z_hi if n_descent <= k < n_band_end else math.inf
+            R_fixed = None if yaws is None else yaw_rotation(float(yaws[min(k, len(yaws) - 1)]))
             T = self._placo.get_T_world_frame(robot.tool_frame)
             for _ in range(cfg.iterations_per_sample):
                 self._orientation.R_world_frame = (
@@ -647,7 +751,15 @@ class TrajectoryTracker:
             q = self._placo.state.q[self._columns]
             out[k] = q
             ticks[k] = time.perf_counter() - tick_start
+            at_rest = bool(np.all(np.abs(q - q_prev) <= SETTLE_FRACTION * a_step))
             q_prev2, q_prev = q_prev, q
+        if settle and not at_rest:
+            raise TrackingError(
+                f"{robot.name}: the arm did not come to rest within {SETTLE_TIME:g} s after the lift; "
+                "the motion stops at the last safe configuration (TrackingError.q_safe)",
+                tick=len(approach) + len(out) - 1,
+                q_safe=q_prev.copy(),
+            )
         return out, ticks
 
     def _solve_lifting_if_needed(self, z: float, z_lo: float, z_top: float, a_step: FloatArray) -> None:
@@ -714,24 +826,28 @@ class TrajectoryTracker:
         yaws: FloatArray | None,
         table_height: float,
         dt: float,
-        wipe_start: int,
+        phases: tuple[int, int, int],
         clip: ClipReport,
         safety: SafetyReport,
     ) -> TrackedTrajectory:
+        """The result of joints ``q`` (M, n) and ``targets`` (M, 3); ``yaws`` end at the lift's
+        end, ``phases`` = (wipe_start, wipe_end, lift_end)."""
+        wipe_start, wipe_end, lift_end = phases
         poses = np.array([self.robot.tool_pose(qk) for qk in q])
         tool = poses[:, :3, 3]
         axis_errors = np.arccos(np.clip(-poses[:, 2, 2], -1.0, 1.0))
         yaw_errors = np.zeros(len(q))
         if yaws is not None:
             achieved = np.arctan2(poses[:, 1, 0], poses[:, 0, 0])
-            n_tracked = len(yaws)
-            wrapped = np.angle(np.exp(1j * (achieved[-n_tracked:] - yaws)))
-            yaw_errors[-n_tracked:] = np.abs(wrapped)
+            tracked = slice(lift_end - len(yaws), lift_end)
+            yaw_errors[tracked] = np.abs(np.angle(np.exp(1j * (achieved[tracked] - yaws))))
         return TrackedTrajectory(
             t=np.arange(len(q), dtype=float) * dt,
             q=q,
             dt=dt,
             wipe_start=wipe_start,
+            wipe_end=wipe_end,
+            lift_end=lift_end,
             target_positions=targets,
             tool_positions=tool,
             position_errors=np.linalg.norm(tool - targets, axis=1),

@@ -119,7 +119,7 @@ class _TrackedLike(Protocol):
     def normal_forces(self) -> FloatArray: ...
 
     @property
-    def wipe(self) -> slice: ...
+    def on_table(self) -> slice: ...
 
 
 @dataclass(frozen=True)
@@ -155,14 +155,15 @@ class SpongePath:
         object.__setattr__(self, "normal_forces", force)
 
     @classmethod
-    def from_tracked(cls, tracked: _TrackedLike, wipe_only: bool = True) -> SpongePath:
+    def from_tracked(cls, tracked: _TrackedLike, on_table_only: bool = True) -> SpongePath:
         """The path of a ``TrackedTrajectory``: its tool positions and spring-model forces.
 
         Args:
             tracked: the tracker's result.
-            wipe_only: keep only the wipe samples (drop the approach and descent).
+            on_table_only: keep only the wipe and the lift off it (drop the approach, the
+                descent and the motion home).
         """
-        part = tracked.wipe if wipe_only else slice(None)
+        part = tracked.on_table if on_table_only else slice(None)
         return cls(np.asarray(tracked.tool_positions)[part], np.asarray(tracked.normal_forces)[part])
 
 

@@ -409,6 +409,7 @@ class WipeDemoMaker:
                 s.table_height,
                 dt=teacher.duration / (n - 1),
                 q_start=self.truth.true_q(q_start),
+                stop=False,  # the demonstration, recorded as the shipped sets were made
             )
         except TableCleanError as exc:
             raise GenerationError(f"demo {index} (seed {seed}) failed: {exc}") from exc

@@ -21,7 +21,9 @@ left by repetition r - 1:
 5. execute in the simulator: the true sponge path is the TRUE forward kinematics of those
    joints (encoders + the scene's offsets), its contact force the tracker's spring model
    f_n = k_s (h_t - z_tool) at the true sponge height; the cleaning physics
-   (:meth:`~tableclean.sim.TableWorld.wipe`) applies it to the ink and the lentils;
+   (:meth:`~tableclean.sim.TableWorld.wipe`) applies it to the ink and the lentils, over the
+   wipe and the lift off its end (the sponge still touches the table at first). The motion
+   ends at rest and goes back to ``q_home``, where the next image is taken;
 6. measure: the robot camera image after the wipe is warped and segmented (m1, eq. 8, or m2,
    eq. 9, as the paper measures them) and put beside the simulator's ground truth; with the
    contact-force range, the tracking error (commanded versus reached by the model) and the
@@ -352,7 +354,8 @@ class Repetition(NamedTuple):
         duration: the wipe's duration, planned from its length [s].
         seconds: wall time of the repetition: render, warp, plan, track, physics, measure [s].
         planned: (200, 2) the planned path (x, y) [m] in frame O.
-        executed: (M, 2) the true sponge path over the wipe (x, y) [m].
+        executed: (M, 2) the true sponge path over the wipe and the lift off its end (x, y)
+            [m]: what the cleaning physics executed.
         virtual_image: (240, 320, 3) uint8 the virtual image the path was planned from.
     """
 
@@ -690,10 +693,13 @@ class CleaningPipeline:
         with warnings.catch_warnings():
             # points out of reach are clipped and counted in the result
             warnings.simplefilter("ignore", UserWarning)
-            tracked = self.tracker.track(planned, height, duration=duration, q_start=self.q_home)
+            tracked = self.tracker.track(
+                planned, height, duration=duration, q_start=self.q_home, q_end=self.q_home
+            )
         wipe = tracked.wipe
-        q_wipe = tracked.q[wipe]
-        true_tool = np.array([self.truth.tool_pose(q)[:3, 3] for q in q_wipe])
+        n_wipe = wipe.stop - wipe.start
+        # the wipe and the lift off its end touch the table; the metrics are the wipe's
+        true_tool = np.array([self.truth.tool_pose(q)[:3, 3] for q in tracked.q[tracked.on_table]])
         force = self.contact.normal_force(self.table_height, true_tool[:, 2])  # the true table
         self.world.wipe(SpongePath(true_tool[:, :2], force))
         self.image = self._observe()
@@ -701,7 +707,7 @@ class CleaningPipeline:
         compared = compare_with_ground_truth(self._seen, self.world)
         weighted = world_metrics(self.world)
         self._count += 1
-        touching = force[force > 0]
+        touching = force[:n_wipe][force[:n_wipe] > 0]
         errors = tracked.position_errors[wipe]
         truth = compared.ground_truth
         nan = math.nan
@@ -716,11 +722,11 @@ class CleaningPipeline:
             force_min=float(touching.min()) if len(touching) else nan,
             force_max=float(touching.max()) if len(touching) else nan,
             tracked_height=height,
-            in_contact=float(len(touching) / len(force)),
+            in_contact=float(len(touching) / n_wipe),
             tracking_error_mean=float(errors.mean()),
             tracking_error_max=float(errors.max()),
             execution_error_max=float(
-                np.max(np.linalg.norm(true_tool - tracked.tool_positions[wipe], axis=1))
+                np.max(np.linalg.norm(true_tool[:n_wipe] - tracked.tool_positions[wipe], axis=1))
             ),
             n_clipped=tracked.clip.n_clipped,
             repeated=repeated,

@@ -484,8 +484,9 @@ def _execute(
 ) -> tuple[FloatArray, _Push]:
     """Track ``planned`` (N, 3) with the pipeline's KUKA (:meth:`SweepPipeline.track`) and push."""
     tracked, executed = pipeline.track(planned)
-    contact = tracked.normal_forces[tracked.wipe] > 0
-    return executed, _push(pipeline.scene, executed, contact, hand, len(executed))
+    contact = tracked.normal_forces[tracked.on_table] > 0
+    # the hand keeps the wipe's clock; the lift's samples come after it
+    return executed, _push(pipeline.scene, executed, contact, hand, tracked.wipe_end - tracked.wipe_start)
 
 
 def closed_loop_motion(

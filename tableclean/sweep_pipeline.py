@@ -15,7 +15,8 @@ One sweep (:meth:`SweepPipeline.run`):
    duration (paper 2 eq. 1: the same path, slower or faster);
 5. the KUKA tracker (:class:`~tableclean.control.TrajectoryTracker`, (N, 3) with the brush
    yaw) turns the motion into joint values from the neutral posture: approach, descent onto
-   the table, then the sweep; the executed brush poses are its forward kinematics, in contact
+   the table, the sweep, the lift off its end to rest, and back to the neutral posture; the
+   executed brush poses (the sweep and the lift) are its forward kinematics, in contact
    where the spring model's force is > 0;
 6. the pushing physics (:func:`~tableclean.sim.sweep`) moves the trash; the sweep succeeds
    when it ends inside the dustpan, and the final distance to the pan's centre is reported.
@@ -128,7 +129,7 @@ class SweepOutcome(NamedTuple):
         object_px: (2,) where the planner's soft-argmax found the object (column, row) [px].
         seconds: wall time of render, plan, track and physics [s].
         planned: (N, 3) the planned brush poses (x [m], y [m], yaw [rad]).
-        executed: (M, 3) the executed brush poses over the sweep.
+        executed: (M, 3) the executed brush poses over the sweep and the lift off its end.
         trash_path: (K, 2) the trash centre after each push [m].
         image: (200, 200, 3) uint8 the image the motion was planned from.
         scene: the scene swept (with the moved dustpan).
@@ -265,7 +266,9 @@ class SweepPipeline:
 
         Returns:
             The tracker's result, and the executed (M, 3) brush path (x, y, yaw) over its wipe
-            samples, from the forward kinematics of the tracked joints.
+            and the lift off its end (``TrackedTrajectory.on_table``), from the forward kinematics
+            of the tracked joints. The motion then goes back to the neutral posture it
+            started from.
 
         Raises:
             TrackingError: the tracking QP failed.
@@ -275,8 +278,8 @@ class SweepPipeline:
         with warnings.catch_warnings():
             # points out of reach are clipped and counted in the result
             warnings.simplefilter("ignore", UserWarning)
-            tracked = self.tracker.track(planned, self.scene.table.height, dt=dt)
-        poses = np.array([self.robot.tool_pose(q) for q in tracked.q[tracked.wipe]])
+            tracked = self.tracker.track(planned, self.scene.table.height, dt=dt, q_end=self.robot.neutral())
+        poses = np.array([self.robot.tool_pose(q) for q in tracked.q[tracked.on_table]])
         executed = np.column_stack(
             [poses[:, 0, 3], poses[:, 1, 3], np.arctan2(poses[:, 1, 0], poses[:, 0, 0])]
         )
@@ -296,7 +299,7 @@ class SweepPipeline:
         planned = np.asarray(plan.trajectory, dtype=float)
         tracked, executed = self.track(planned)
         wipe = tracked.wipe
-        result = sweep(scene, BrushPath(executed, tracked.normal_forces[wipe] > 0))
+        result = sweep(scene, BrushPath(executed, tracked.normal_forces[tracked.on_table] > 0))
         errors = tracked.position_errors[wipe]
         return SweepOutcome(
             success=result.success,
@@ -307,7 +310,7 @@ class SweepPipeline:
             dmp_goal=self.goal,
             tau=self.config.tau,
             duration=float(plan.times[-1] - plan.times[0]),
-            executed_duration=float(tracked.t[-1] - tracked.t[tracked.wipe_start]),
+            executed_duration=float(tracked.t[tracked.wipe_end - 1] - tracked.t[tracked.wipe_start]),
             tracking_error_mean=float(errors.mean()),
             tracking_error_max=float(errors.max()),
             yaw_error_max=float(tracked.yaw_errors[wipe].max()),

@@ -1217,9 +1217,10 @@ class CleaningReplayer:
                 repetition.tracked_height,
                 duration=repetition.duration,
                 q_start=self.q_home,
+                q_end=self.q_home,
             )
         truth = self.renderer.truth
-        tool = np.array([truth.tool_pose(q)[:3, 3] for q in tracked.q[tracked.wipe]])
+        tool = np.array([truth.tool_pose(q)[:3, 3] for q in tracked.q[tracked.on_table]])
         if tool.shape[0] != len(repetition.executed) or not np.array_equal(tool[:, :2], repetition.executed):
             raise ViewerError(
                 f"replaying repetition {repetition.number} does not give its executed sponge path; "
@@ -1316,13 +1317,17 @@ def sweep_step(outcome: SweepOutcome) -> ReplayStep:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
         tracker = TrajectoryTracker(robot, config=CLOSED_LOOP_TRACKING)
-        tracked = tracker.track(outcome.planned, scene.table.height, dt=duration / (len(outcome.planned) - 1))
-    wipe = tracked.q[tracked.wipe]
-    tool = np.array([robot.tool_pose(q) for q in wipe])
+        tracked = tracker.track(
+            outcome.planned,
+            scene.table.height,
+            dt=duration / (len(outcome.planned) - 1),
+            q_end=robot.neutral(),  # as SweepPipeline.track
+        )
+    tool = np.array([robot.tool_pose(q) for q in tracked.q[tracked.on_table]])
     executed = np.column_stack([tool[:, 0, 3], tool[:, 1, 3], np.arctan2(tool[:, 1, 0], tool[:, 0, 0])])
     if executed.shape != outcome.executed.shape or not np.array_equal(executed, outcome.executed):
         raise ViewerError("replaying the sweep does not give its executed brush path")
-    contact = tracked.normal_forces[tracked.wipe] > 0
+    contact = tracked.normal_forces[tracked.on_table] > 0
     trash = np.empty((len(tracked.q), 2))
     start = tracked.wipe_start
     trash[: start + 1] = scene.trash.position
@@ -1333,6 +1338,7 @@ def sweep_step(outcome: SweepOutcome) -> ReplayStep:
             result = sweep(current, BrushPath(executed[i : i + 2], contact[i : i + 2]))
             centre, current = result.final_position, result.scene  # None once it fell off
         trash[start + i + 1] = centre
+    trash[tracked.lift_end :] = centre  # the motion home
     if np.abs(centre - outcome.final_position).max() > 1e-9:
         raise ViewerError(f"replaying the sweep leaves the trash at {centre}, not {outcome.final_position}")
     return ReplayStep("sweep", tracked.q, tracked.dt, outcome.planned, outcome.executed, trash=trash)

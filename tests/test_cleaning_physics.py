@@ -152,22 +152,24 @@ def test_any_path_only_ever_removes_ink(seed: int) -> None:
     assert (dose[grid.ink == 0] == 0).all()
 
 
-def test_sponge_path_from_a_tracked_trajectory_keeps_the_wipe() -> None:
+def test_sponge_path_from_a_tracked_trajectory_keeps_the_wipe_and_the_lift() -> None:
     class Tracked(NamedTuple):
         tool_positions: np.ndarray
         normal_forces: np.ndarray
         wipe_start: int
+        lift_end: int
 
         @property
-        def wipe(self) -> slice:
-            return slice(self.wipe_start, len(self.tool_positions))
+        def on_table(self) -> slice:
+            return slice(self.wipe_start, self.lift_end)
 
     pos = np.column_stack([line((-0.3, 0.0), (-0.3, 0.2), 50), np.full(50, -0.015)])
     force = np.full(50, 5.0)
-    force[:10] = 0.0
-    path = SpongePath.from_tracked(Tracked(pos, force, 10))
-    assert path.positions.shape == (40, 2) and (path.normal_forces == 5.0).all()
-    assert SpongePath.from_tracked(Tracked(pos, force, 10), wipe_only=False).positions.shape == (50, 2)
+    force[:10] = force[45:] = 0.0  # approach and descent, then the motion home
+    path = SpongePath.from_tracked(Tracked(pos, force, 10, 45))
+    assert path.positions.shape == (35, 2) and (path.normal_forces == 5.0).all()
+    whole = SpongePath.from_tracked(Tracked(pos, force, 10, 45), on_table_only=False)
+    assert whole.positions.shape == (50, 2)
 
 
 @pytest.mark.parametrize(

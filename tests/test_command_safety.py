@@ -61,6 +61,19 @@ def test_steps_faster_than_the_velocity_limit_are_refused() -> None:
         check_joint_trajectory(ROBOT, q, DT, q[0])
 
 
+def test_a_trajectory_ending_in_motion_is_refused_when_it_must_end_at_rest() -> None:
+    s = np.linspace(0.0, 1.0, 31)[:, None]  # 0.1 rad in 0.3 s, minimum jerk: at rest at both ends
+    q = ROBOT.neutral() + (10 * s**3 - 15 * s**4 + 6 * s**5) * np.full(ROBOT.nq, 0.1)
+    check_joint_trajectory(ROBOT, q, DT, q[0], end_at_rest=True)
+    cut = q[:16]  # stops mid-motion at 0.6 rad/s: a step of 6 a_max dt^2
+    check_joint_trajectory(ROBOT, cut, DT, cut[0])  # the default does not ask for rest
+    with pytest.raises(UnsafeCommandError, match=r"does not end at rest: .* at its last sample"):
+        check_joint_trajectory(ROBOT, cut, DT, cut[0], end_at_rest=True)
+    # a last step the joints can brake from in one sample is at rest
+    braking = np.vstack([q[:-1], q[-2] + 0.5 * ROBOT.limits.acceleration * DT**2])
+    check_joint_trajectory(ROBOT, braking, DT, braking[0], end_at_rest=True)
+
+
 def test_accelerations_above_the_limit_are_refused() -> None:
     q = np.repeat(ROBOT.neutral()[None], 4, axis=0)
     # from rest to 0.5 rad/s in one 10 ms step: 50 rad/s^2 > 10 rad/s^2, velocity fine

@@ -305,6 +305,51 @@ def test_first_sample_is_the_current_configuration_and_motion_starts_at_rest() -
     assert result.t[1] == pytest.approx(0.05)
 
 
+def test_the_motion_lifts_off_brakes_to_rest_and_goes_home_with_the_same_wipe() -> None:
+    robot, tracker = ROBOTS["left"], TRACKERS["left"]
+    path = marker_wipe(random_table_scene(3, "marker", "left", -0.10), np.random.default_rng(0)).points
+    home = robot.neutral()
+    open_ended = tracker.track(path, -0.10, duration=2.0, stop=False)
+    stopped = tracker.track(path, -0.10, duration=2.0)
+    returned = tracker.track(path, -0.10, duration=2.0, q_end=home)
+    # the path ends at a few cm/s: without the stop the joints would have to halt in a sample
+    last_step = np.abs(open_ended.q[-1] - open_ended.q[-2])
+    assert (last_step > robot.limits.acceleration * open_ended.dt**2).any()
+    assert open_ended.wipe_end == open_ended.lift_end == len(open_ended.q)
+    for result in (stopped, returned):
+        # the tracker is causal: the wipe is the open-ended one, sample for sample
+        np.testing.assert_array_equal(result.q[result.wipe], open_ended.q[open_ended.wipe])
+        rest = result.q[result.lift_end - 1] - result.q[result.lift_end - 2]
+        assert (np.abs(rest) <= robot.limits.acceleration * result.dt**2).all()
+        # the lift rises straight up off the last sample, the force falls to 0 and never rises
+        lift = result.tool_positions[result.lift]
+        top = result.tool_positions[result.lift_end - 1]
+        end = result.tool_positions[result.wipe_end - 1]
+        assert top[2] - end[2] == pytest.approx(TrackerConfig().approach_height, abs=1e-3)
+        assert np.linalg.norm(lift[:, :2] - end[:2], axis=1).max() < 2e-3
+        forces = result.normal_forces[result.lift]
+        assert forces[-1] == 0.0 and (np.diff(forces) <= 1e-9).all()
+    np.testing.assert_array_equal(stopped.q, returned.q[: len(stopped.q)])
+    np.testing.assert_array_equal(returned.q[-1], home)
+    assert len(returned.q) > returned.lift_end  # the motion home, at rest at both ends
+    assert (
+        returned.tool_positions[returned.lift_end :, 2].min()
+        >= returned.tool_positions[returned.lift_end - 1, 2] - 1e-3
+    )
+
+
+def test_a_motion_home_that_would_lower_the_tool_is_refused_and_q_end_needs_the_stop() -> None:
+    robot, tracker = ROBOTS["right"], TRACKERS["right"]
+    path = circle(robot)
+    on_the_table = ToolPlacer(robot).place([-0.30, 0.12, -0.10]).q  # the sponge on the table top
+    with pytest.raises(UnsafeCommandError, match="the motion to q_end takes the tool down"):
+        tracker.track(path, -0.10, duration=10.0, q_end=on_the_table)
+    with pytest.raises(TrajectoryInputError, match="q_end needs stop=True"):
+        tracker.track(path, -0.10, duration=10.0, stop=False, q_end=robot.neutral())
+    with pytest.raises(TableCleanError, match="q_end"):
+        tracker.track(path, -0.10, duration=10.0, q_end=np.full(robot.nq, 10.0))
+
+
 def test_a_motion_pressing_past_force_max_is_refused_and_a_smooth_one_keeps_the_band() -> None:
     # a narrow band (5.5-6.5 N) and a path that jumps 20 cm across the table every 20
     # samples: the position task lags behind the jumps, the linearised height rows keep
@@ -327,7 +372,8 @@ def test_a_motion_pressing_past_force_max_is_refused_and_a_smooth_one_keeps_the_
     with pytest.raises(UnsafeCommandError, match=r"\(wipe\) presses the tool .* over the 10 N bound"):
         TRACKERS["right"].track(scattered, -0.10, dt=0.2)
     # the same band on the smooth circle holds exactly
-    smooth = tracker.track(circle(robot), -0.10, duration=10.0).normal_forces
+    tracked = tracker.track(circle(robot), -0.10, duration=10.0)
+    smooth = tracked.normal_forces[tracked.wipe]
     assert smooth[-200:].min() >= 5.5 - 1e-3 and smooth[-200:].max() <= 6.5 + 1e-3
     # a start with the sponge 2 cm into the table (20 N) is refused, not pressed on from
     q_in_table = ToolPlacer(robot).place([-0.30, 0.12, -0.12]).q

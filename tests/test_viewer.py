@@ -230,10 +230,16 @@ def test_cleaning_steps_are_the_executed_joints_and_the_table_after(cleaning: Cl
     truth = cleaning.pipeline.truth
     before = cleaning.viewer.states[0]
     assert before is not None
+    home = cleaning.pipeline.q_home
     for step, rep in zip(cleaning.steps, cleaning.run.repetitions, strict=True):
-        wipe = step.q[-len(rep.executed) :]
-        tool = np.array([truth.tool_pose(q)[:3, 3] for q in wipe])
-        np.testing.assert_array_equal(tool[:, :2], rep.executed)  # the same joints, bit for bit
+        # from home and back: the animation is continuous from one repetition to the next
+        np.testing.assert_array_equal(step.q[0], home)
+        np.testing.assert_array_equal(step.q[-1], home)
+        tool = np.array([truth.tool_pose(q)[:2, 3] for q in step.q])
+        start = int(np.flatnonzero((tool == rep.executed[0]).all(axis=1))[0])
+        # the same joints, bit for bit: the wipe and the lift, then the motion home
+        np.testing.assert_array_equal(tool[start : start + len(rep.executed)], rep.executed)
+        assert start + len(rep.executed) < len(step.q)
         assert step.table_after is not None
         moved = np.abs(step.table_after.image.astype(int) - before.image.astype(int)).max(axis=2) > 30
         assert moved.sum() > 100  # the wipe changed the table
@@ -289,8 +295,14 @@ def test_sweep_replay_moves_the_trash_as_the_physics_did(sweeping: SweepReplay) 
     again = sweep_step(outcome)  # deterministic
     np.testing.assert_array_equal(again.q, step.q)
     np.testing.assert_array_equal(again.trash, step.trash)
-    tool = np.array([KukaLwrModel().tool_pose(q)[:2, 3] for q in step.q[-len(outcome.executed) :]])
-    np.testing.assert_array_equal(tool, outcome.executed[:, :2])
+    robot = KukaLwrModel()
+    np.testing.assert_array_equal(step.q[0], robot.neutral())  # from the neutral posture and back
+    np.testing.assert_array_equal(step.q[-1], robot.neutral())
+    tool = np.array([robot.tool_pose(q)[:2, 3] for q in step.q])
+    start = int(np.flatnonzero((tool == outcome.executed[0, :2]).all(axis=1))[0])
+    # the sweep and the lift, bit for bit; the trash rests from the lift's end on
+    np.testing.assert_array_equal(tool[start : start + len(outcome.executed)], outcome.executed[:, :2])
+    assert (step.trash[start + len(outcome.executed) :] == outcome.final_position).all()
     commands = scene_commands(sweeping.html.read_text(encoding="utf-8"))
     clips = {a["path"]: a["clip"] for c in commands if c["type"] == "set_animation" for a in c["animations"]}
     keys = next(t for t in clips["/meshcat/tableclean/scene/trash"]["tracks"] if t["name"] == ".position")[
