@@ -107,6 +107,7 @@ def main() -> None:
                 "track_200_stop_home_ms": round(float(np.median(runs_stop)) * 1e3, 2),
                 "ipopt_200_ms": round(offline.solve_seconds * 1e3, 1),
                 "ipopt_status": offline.status,
+                "ipopt_passes_safety_check": offline.safety is not None,
                 "tracking_error_median_mm": round(float(np.median(result.position_errors[wipe])) * 1e3, 4),
                 "tracking_error_max_mm": round(float(result.position_errors[wipe].max()) * 1e3, 4),
                 "ipopt_vs_qp_path_gap_max_mm": round(

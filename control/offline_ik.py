@@ -30,8 +30,9 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
+from tableclean.control.command_safety import SafetyReport, check_joint_trajectory
 from tableclean.control.trajectory_tracker import SpongeContact
-from tableclean.errors import TrajectoryInputError
+from tableclean.errors import TrajectoryInputError, UnsafeCommandError
 from tableclean.robots.robot_model import RobotModel
 
 FloatArray = NDArray[np.float64]
@@ -112,6 +113,12 @@ class OfflineIkResult(NamedTuple):
         solve_seconds: wall time of IPOPT [s].
         status: IPOPT's return status.
         success: IPOPT converged.
+        safety: :func:`~tableclean.control.command_safety.check_joint_trajectory` of ``q`` at
+            ``dt`` from ``q[0]`` (not from rest: the targets may start mid-motion); None when
+            ``q`` fails it. A result is a command only with ``success`` and a ``safety``
+            report: when IPOPT stops early, ``q`` is its last iterate, which may break the
+            limits it was solving for.
+        refusal: why the check refused ``q``; empty when it passed.
     """
 
     q: FloatArray
@@ -121,6 +128,8 @@ class OfflineIkResult(NamedTuple):
     solve_seconds: float
     status: str
     success: bool
+    safety: SafetyReport | None
+    refusal: str
 
 
 def solve_offline_ik(
@@ -210,6 +219,12 @@ def solve_offline_ik(
     q = np.asarray(solution.value(Q), dtype=float).T.reshape(N, n)
     period = float(solution.value(h)) if free_time else float(dt)
     tool = np.array([robot.tool_pose(qk)[:3, 3] for qk in q])
+    safety: SafetyReport | None = None
+    refusal = ""
+    try:
+        safety = check_joint_trajectory(robot, q, period, q[0], start_at_rest=False)
+    except UnsafeCommandError as exc:
+        refusal = str(exc)
     return OfflineIkResult(
         q=q,
         dt=period,
@@ -218,4 +233,6 @@ def solve_offline_ik(
         solve_seconds=seconds,
         status=str(opti.stats()["return_status"]),
         success=success,
+        safety=safety,
+        refusal=refusal,
     )

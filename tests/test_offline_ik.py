@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from tableclean.control import TrajectoryTracker, check_joint_trajectory
-from tableclean.control.offline_ik import casadi_frame_pose, solve_offline_ik
+from tableclean.control.offline_ik import OfflineIkConfig, casadi_frame_pose, solve_offline_ik
 from tableclean.errors import TrajectoryInputError
 from tableclean.robots import ICubArmModel, KukaLwrModel
 
@@ -45,6 +45,7 @@ def test_ipopt_and_the_per_tick_qp_agree_on_the_tool_path(tracked_and_offline: t
 def test_ipopt_solution_respects_every_limit(tracked_and_offline: tuple) -> None:
     _, offline = tracked_and_offline
     check_joint_trajectory(ICUB, offline.q, offline.dt, offline.q[0], start_at_rest=False)
+    assert offline.safety is not None and offline.refusal == ""
     z = offline.tool_positions[1:, 2]
     assert np.all(z >= -0.10 - 0.010 - 1e-6) and np.all(z <= -0.10 - 0.002 + 1e-6)  # 2-10 N band
 
@@ -65,6 +66,23 @@ def test_free_time_retimes_a_too_fast_path_to_the_rate_limits() -> None:
     report = check_joint_trajectory(ICUB, offline.q, offline.dt, offline.q[0], start_at_rest=False)
     assert report.peak_velocity_ratio > 0.5  # and not slower than the limits need
     assert np.median(offline.position_errors) < 1e-3
+
+
+def test_an_unconverged_solve_reports_its_last_iterate_as_unsafe() -> None:
+    tracked = TrajectoryTracker(ICUB).track(circle(ICUB, n=40), -0.10, duration=8.0)
+    wipe = tracked.wipe
+    # 40 samples in 0.4 s cannot be met at the rate limits; 3 iterations stop far from feasible
+    offline = solve_offline_ik(
+        ICUB,
+        tracked.target_positions[wipe],
+        tracked.q[wipe][0],
+        0.01,
+        q_guess=tracked.q[wipe],
+        config=OfflineIkConfig(max_iterations=3),
+    )
+    assert not offline.success and "Maximum_Iterations" in offline.status
+    assert offline.safety is None
+    assert "velocity limit" in offline.refusal or "acceleration" in offline.refusal
 
 
 @pytest.mark.parametrize(
