@@ -869,7 +869,8 @@ def write_figures(result: ExperimentResult, out: Path) -> list[Path]:
             r = result.trials(condition, "ddmp")[0]
             duration = r.tau * default_teacher().config.tau
             t_plan = np.linspace(0.0, duration, len(r.planned))
-            t_exec = np.linspace(0.0, duration, len(r.executed))
+            # the executed poses run at the plan's period: the sweep, then the lift off its end
+            t_exec = np.arange(len(r.executed)) * (duration / (len(r.planned) - 1))
             for k, ax in enumerate(axes):
                 line = ax.plot(t_plan, r.planned[:, k], label=f"tau x{r.tau:g} planned")[0]
                 ax.plot(t_exec, r.executed[:, k], ls="--", color=line.get_color(), lw=1)

@@ -121,7 +121,7 @@ class SweepOutcome(NamedTuple):
         dmp_goal: (3,) the DMP goal (x [m], y [m], yaw [rad]).
         tau: the temporal scaling used.
         duration: the planned motion's duration [s].
-        executed_duration: the tracked sweep's duration, approach and descent excluded [s].
+        executed_duration: the tracked sweep's duration, approach, descent and lift excluded [s].
         tracking_error_mean: mean brush position error over the sweep [m].
         tracking_error_max: the largest [m].
         yaw_error_max: largest brush yaw error over the sweep [rad].
@@ -368,7 +368,8 @@ def plot_sweep(outcome: SweepOutcome, path: Path) -> Path:
 
     fig, axes = plt.subplots(3, 1, figsize=(6, 6), dpi=110, sharex=True)
     t_plan = np.linspace(0.0, outcome.duration, len(outcome.planned))
-    t_exec = np.linspace(0.0, outcome.executed_duration, len(outcome.executed))
+    # the executed poses run at the plan's period: the sweep, then the lift off its end
+    t_exec = np.arange(len(outcome.executed)) * (outcome.duration / (len(outcome.planned) - 1))
     for ax, k, label in zip(axes, range(3), ("x [m]", "y [m]", "yaw [rad]"), strict=True):
         ax.plot(t_plan, outcome.planned[:, k], color="tab:blue", label="planned")
         ax.plot(t_exec, outcome.executed[:, k], color="tab:green", linestyle="--", label="executed")
