@@ -14,6 +14,7 @@ from tableclean.control.contact_simulation import (
     zigzag_wipe,
 )
 from tableclean.control.offline_ik import OfflineIkConfig, OfflineIkResult, solve_offline_ik
+from tableclean.control.path_timing import PathSpeedLimits, TimedPath, resample_path, time_path
 from tableclean.control.tool_placement import (
     TOOL_DOWN,
     PlacementConfig,
@@ -44,12 +45,14 @@ __all__ = [
     "ContactSimulation",
     "OfflineIkConfig",
     "OfflineIkResult",
+    "PathSpeedLimits",
     "PlacementConfig",
     "PlacementResult",
     "SafetyReport",
     "SimulationState",
     "SpongeContact",
     "TableContact",
+    "TimedPath",
     "ToolPlacer",
     "ToolTarget",
     "ToolTrajectory",
@@ -63,11 +66,13 @@ __all__ = [
     "check_table_clearance",
     "circle_wipe",
     "place_tool",
+    "resample_path",
     "resample_tool_path",
     "run_closed_loop",
     "simulate_wipe",
     "solve_offline_ik",
     "tilt_target",
+    "time_path",
     "yaw_rotation",
     "zigzag_wipe",
 ]

@@ -63,7 +63,7 @@ import math
 import time
 import warnings
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, NamedTuple, Protocol, runtime_checkable
 
@@ -71,6 +71,7 @@ import numpy as np
 import torch
 from numpy.typing import NDArray
 
+from tableclean.control.path_timing import PathSpeedLimits, time_path
 from tableclean.control.trajectory_tracker import (
     CLOSED_LOOP_TRACKING,
     SpongeContact,
@@ -256,6 +257,9 @@ class CleanConfig:
             middle of the teacher's 10-18 cm/s, so the tracker sees demo-like speeds.
         min_duration: shortest wipe [s]; 2 s keeps a short path gentle.
         max_duration: longest wipe [s]; 12 s bounds the time of a looping path.
+        wipe_limits: the planned samples, uniform over that duration, are then timed from
+            rest to rest within these sponge speed and acceleration caps, never faster than
+            the planner's own timing (:func:`~tableclean.control.path_timing.time_path`).
         calibration_views: simulated views of the marked table G is fitted on (when no
             calibration file is given); 3, as the data sets do.
         calibration_seed: seed of that marked table and its views.
@@ -287,6 +291,7 @@ class CleanConfig:
     wipe_speed: float = 0.12
     min_duration: float = 2.0
     max_duration: float = 12.0
+    wipe_limits: PathSpeedLimits = field(default_factory=PathSpeedLimits)
     calibration_views: int = 3
     calibration_seed: int = 0
     planner_arm: str = "right"
@@ -317,6 +322,10 @@ class CleanConfig:
             raise TrajectoryInputError(
                 "durations must satisfy 0.5 <= min_duration <= max_duration <= 60 s; got "
                 f"{self.min_duration!r}, {self.max_duration!r}"
+            )
+        if not isinstance(self.wipe_limits, PathSpeedLimits):
+            raise TrajectoryInputError(
+                f"wipe_limits must be a PathSpeedLimits; got {type(self.wipe_limits).__name__}"
             )
         if not 1 <= self.calibration_views <= 20 or self.calibration_seed < 0:
             raise TrajectoryInputError(
@@ -351,7 +360,10 @@ class Repetition(NamedTuple):
         n_clipped: planned points moved into the reach band by the tracker.
         repeated: the path is an earlier repetition's, because the table looked clean
             (``CleanConfig.repeat_when_clean``).
-        duration: the wipe's duration, planned from its length [s].
+        duration: the wipe's duration as tracked, timed within ``CleanConfig.wipe_limits`` [s].
+        sample_period: the period of the tracked samples [s]: the planned samples' period
+            over the duration planned from the path's length.
+        planned_times: (200,) the instants of the planned samples in the timed wipe [s].
         seconds: wall time of the repetition: render, warp, plan, track, physics, measure [s].
         planned: (200, 2) the planned path (x, y) [m] in frame O.
         executed: (M, 2) the true sponge path over the wipe and the lift off its end (x, y)
@@ -376,6 +388,8 @@ class Repetition(NamedTuple):
     n_clipped: int
     repeated: bool
     duration: float
+    sample_period: float
+    planned_times: FloatArray
     seconds: float
     planned: FloatArray
     executed: FloatArray
@@ -688,13 +702,13 @@ class CleaningPipeline:
         else:
             planned, repeated = self.plan(image), False
             self._planned.append(planned)
-        duration = self._duration(planned)
+        timed = time_path(planned, self._duration(planned) / (len(planned) - 1), self.config.wipe_limits)
         height = check_table_height(model_table_height(self.calibration, planned))
         with warnings.catch_warnings():
             # points out of reach are clipped and counted in the result
             warnings.simplefilter("ignore", UserWarning)
             tracked = self.tracker.track(
-                planned, height, duration=duration, q_start=self.q_home, q_end=self.q_home
+                timed.samples, height, dt=timed.dt, q_start=self.q_home, q_end=self.q_home
             )
         wipe = tracked.wipe
         n_wipe = wipe.stop - wipe.start
@@ -730,7 +744,9 @@ class CleaningPipeline:
             ),
             n_clipped=tracked.clip.n_clipped,
             repeated=repeated,
-            duration=duration,
+            duration=timed.duration,
+            sample_period=timed.dt,
+            planned_times=timed.times,
             seconds=time.perf_counter() - start,
             planned=planned,
             executed=true_tool[:, :2],

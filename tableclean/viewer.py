@@ -1203,6 +1203,7 @@ class CleaningReplayer:
         Raises:
             ViewerError: out of order, or the replay does not reproduce the record.
         """
+        from tableclean.control.path_timing import resample_path
         from tableclean.sim.cleaning_physics import SpongePath
         from tableclean.sim.ground_truth_metrics import world_metrics
 
@@ -1213,9 +1214,9 @@ class CleaningReplayer:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", UserWarning)  # the run already counted clipped points
             tracked = self.tracker.track(
-                repetition.planned,
+                resample_path(repetition.planned, repetition.planned_times, repetition.sample_period),
                 repetition.tracked_height,
-                duration=repetition.duration,
+                dt=repetition.sample_period,
                 q_start=self.q_home,
                 q_end=self.q_home,
             )
