@@ -11,7 +11,9 @@ left by repetition r - 1:
 3. plan: the GMM planner's 5-component GMM over (t, x, y), then GMR, gives the 200-point
    path (x, y) [m] in frame O (paper 1, II-B). By default the planner sees the table only
    (``CleanConfig.table_only``): the virtual pixels off the table are set to black first;
-4. track it with the force-bounded placo tracker at the table height
+4. time it from rest to rest within the sponge's speed and acceleration caps, never faster
+   than the planner's own timing (:func:`~tableclean.control.path_timing.time_path`), and
+   track it with the force-bounded placo tracker at the table height
    (:class:`~tableclean.control.TrajectoryTracker`): the joint trajectory is what the
    encoders are commanded to. The height is the table as the MODEL sees it: the plane
    through the marker positions the hand touched when G was calibrated, at the planned
