@@ -125,7 +125,7 @@ def time_path(path: ArrayLike, dt: float, limits: PathSpeedLimits | None = None)
     with np.errstate(divide="ignore", invalid="ignore"):
         seconds = np.where(mean > 0, lengths / mean, 2.0 * np.sqrt(lengths / lim.acceleration_max))
     times = np.concatenate([[0.0], np.cumsum(np.maximum(seconds, dt))])
-    return TimedPath(times, speed, resample_path(arr, times, dt), float(dt))
+    return TimedPath(times, speed, _resample(arr, times, dt), float(dt))
 
 
 def resample_path(path: ArrayLike, times: ArrayLike, dt: float) -> FloatArray:
@@ -149,6 +149,10 @@ def resample_path(path: ArrayLike, times: ArrayLike, dt: float) -> FloatArray:
             f"the instants must be ({len(arr)},) increasing from 0 [s], one per path sample; "
             f"got shape {t.shape}"
         )
-    count = math.ceil(t[-1] / dt - 1e-9) + 1
-    at = np.minimum(np.arange(count) * dt, t[-1])
-    return np.column_stack([np.interp(at, t, arr[:, k]) for k in range(arr.shape[1])])
+    return _resample(arr, t, dt)
+
+
+def _resample(path: FloatArray, times: FloatArray, dt: float) -> FloatArray:
+    count = math.ceil(times[-1] / dt - 1e-9) + 1
+    at = np.minimum(np.arange(count) * dt, times[-1])
+    return np.column_stack([np.interp(at, times, path[:, k]) for k in range(path.shape[1])])

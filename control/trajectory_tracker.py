@@ -607,28 +607,18 @@ class TrajectoryTracker:
         q_all = np.vstack([approach, q_tracked])
         if ending.q_end is not None:
             q_all = np.vstack([q_all, minimum_jerk(q_all[-1], ending.q_end, robot, step)[1:]])
-        approach_targets = np.array([robot.tool_pose(q)[:3, 3] for q in approach])
-        return_targets = np.array([robot.tool_pose(q)[:3, 3] for q in q_all[lift_end:]]).reshape(-1, 3)
         safety = check_joint_trajectory(robot, q_all, step, q0, end_at_rest=ending.stop)
         safety = safety._replace(min_table_clearance=check_table_clearance(robot, q_all, h))
-        if len(return_targets):
-            lowest = int(np.argmin(return_targets[:, 2]))
-            if return_targets[lowest, 2] < targets[-1, 2] - RETURN_DIP:
+        report = self._report(q_all, targets, yaws, h, step, (wipe_start, wipe_end, lift_end), clip, safety)
+        homeward = report.tool_positions[lift_end:, 2]
+        if len(homeward):
+            lowest = int(np.argmin(homeward))
+            if homeward[lowest] < targets[-1, 2] - RETURN_DIP:
                 raise UnsafeCommandError(
                     f"{robot.name}: the motion to q_end takes the tool down to "
-                    f"{return_targets[lowest, 2] - h:.3f} m above the table at sample {lift_end + lowest}, "
+                    f"{homeward[lowest] - h:.3f} m above the table at sample {lift_end + lowest}, "
                     f"below the lift's {targets[-1, 2] - h:.3f} m; give a q_end with the tool higher"
                 )
-        report = self._report(
-            q_all,
-            np.vstack([approach_targets, targets, return_targets]),
-            yaws,
-            h,
-            step,
-            (wipe_start, wipe_end, lift_end),
-            clip,
-            safety,
-        )
         # the band holds per QP step through the Jacobian; what the rows linearise is checked
         # on the motion itself: a tool pressed past force_max is refused, never returned
         peak = int(np.argmax(report.normal_forces))
@@ -751,7 +741,8 @@ class TrajectoryTracker:
             q = self._placo.state.q[self._columns]
             out[k] = q
             ticks[k] = time.perf_counter() - tick_start
-            at_rest = bool(np.all(np.abs(q - q_prev) <= SETTLE_FRACTION * a_step))
+            if settle and k >= len(targets) - 1:  # holding the last target: can it stop now?
+                at_rest = bool(np.all(np.abs(q - q_prev) <= SETTLE_FRACTION * a_step))
             q_prev2, q_prev = q_prev, q
         if settle and not at_rest:
             raise TrackingError(
@@ -830,11 +821,14 @@ class TrajectoryTracker:
         clip: ClipReport,
         safety: SafetyReport,
     ) -> TrackedTrajectory:
-        """The result of joints ``q`` (M, n) and ``targets`` (M, 3); ``yaws`` end at the lift's
-        end, ``phases`` = (wipe_start, wipe_end, lift_end)."""
+        """The result of joints ``q`` (M, n); ``targets`` (K, 3) and ``yaws`` are the QP's, and
+        end at the lift's end, ``phases`` = (wipe_start, wipe_end, lift_end). The joint-space
+        motions (the approach, the motion home) have their own tool positions as targets."""
         wipe_start, wipe_end, lift_end = phases
         poses = np.array([self.robot.tool_pose(qk) for qk in q])
         tool = poses[:, :3, 3]
+        commanded = tool.copy()
+        commanded[lift_end - len(targets) : lift_end] = targets
         axis_errors = np.arccos(np.clip(-poses[:, 2, 2], -1.0, 1.0))
         yaw_errors = np.zeros(len(q))
         if yaws is not None:
@@ -848,9 +842,9 @@ class TrajectoryTracker:
             wipe_start=wipe_start,
             wipe_end=wipe_end,
             lift_end=lift_end,
-            target_positions=targets,
+            target_positions=commanded,
             tool_positions=tool,
-            position_errors=np.linalg.norm(tool - targets, axis=1),
+            position_errors=np.linalg.norm(tool - commanded, axis=1),
             axis_errors=axis_errors,
             yaw_errors=yaw_errors,
             normal_forces=self.contact.normal_force(table_height, tool[:, 2]),

@@ -6,7 +6,12 @@ import numpy as np
 import pytest
 
 from tableclean.control import TrajectoryTracker, check_joint_trajectory
-from tableclean.control.offline_ik import OfflineIkConfig, casadi_frame_pose, solve_offline_ik
+from tableclean.control.offline_ik import (
+    OfflineIkConfig,
+    OfflineIkResult,
+    casadi_frame_pose,
+    solve_offline_ik,
+)
 from tableclean.errors import TrajectoryInputError
 from tableclean.robots import ICubArmModel, KukaLwrModel
 
@@ -50,18 +55,18 @@ def test_ipopt_solution_respects_every_limit(tracked_and_offline: tuple) -> None
     assert np.all(z >= -0.10 - 0.010 - 1e-6) and np.all(z <= -0.10 - 0.002 + 1e-6)  # 2-10 N band
 
 
-def test_free_time_retimes_a_too_fast_path_to_the_rate_limits() -> None:
+def _too_fast(**options: object) -> OfflineIkResult:
+    """The offline IK of a 40-sample circle asked for in 0.4 s: 10 ms per sample is far beyond
+    the joint velocity limits; the guess is the tracker's 8 s motion."""
     tracked = TrajectoryTracker(ICUB).track(circle(ICUB, n=40), -0.10, duration=8.0)
     wipe = tracked.wipe
-    # ask for the 40 samples in 0.4 s: 10 ms per sample is far beyond the joint velocity limits
-    offline = solve_offline_ik(
-        ICUB,
-        tracked.target_positions[wipe],
-        tracked.q[wipe][0],
-        0.01,
-        free_time=True,
-        q_guess=tracked.q[wipe],
+    return solve_offline_ik(
+        ICUB, tracked.target_positions[wipe], tracked.q[wipe][0], 0.01, q_guess=tracked.q[wipe], **options
     )
+
+
+def test_free_time_retimes_a_too_fast_path_to_the_rate_limits() -> None:
+    offline = _too_fast(free_time=True)
     assert offline.dt > 0.02  # slowed down
     report = check_joint_trajectory(ICUB, offline.q, offline.dt, offline.q[0], start_at_rest=False)
     assert report.peak_velocity_ratio > 0.5  # and not slower than the limits need
@@ -69,17 +74,8 @@ def test_free_time_retimes_a_too_fast_path_to_the_rate_limits() -> None:
 
 
 def test_an_unconverged_solve_reports_its_last_iterate_as_unsafe() -> None:
-    tracked = TrajectoryTracker(ICUB).track(circle(ICUB, n=40), -0.10, duration=8.0)
-    wipe = tracked.wipe
-    # 40 samples in 0.4 s cannot be met at the rate limits; 3 iterations stop far from feasible
-    offline = solve_offline_ik(
-        ICUB,
-        tracked.target_positions[wipe],
-        tracked.q[wipe][0],
-        0.01,
-        q_guess=tracked.q[wipe],
-        config=OfflineIkConfig(max_iterations=3),
-    )
+    # the rate limits cannot be met in that time; 3 iterations stop far from feasible
+    offline = _too_fast(config=OfflineIkConfig(max_iterations=3))
     assert not offline.success and "Maximum_Iterations" in offline.status
     assert offline.safety is None
     assert "velocity limit" in offline.refusal or "acceleration" in offline.refusal
