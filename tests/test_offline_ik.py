@@ -55,13 +55,19 @@ def test_ipopt_solution_respects_every_limit(tracked_and_offline: tuple) -> None
     assert np.all(z >= -0.10 - 0.010 - 1e-6) and np.all(z <= -0.10 - 0.002 + 1e-6)  # 2-10 N band
 
 
-def _too_fast(**options: object) -> OfflineIkResult:
+def _too_fast(free_time: bool = False, config: OfflineIkConfig | None = None) -> OfflineIkResult:
     """The offline IK of a 40-sample circle asked for in 0.4 s: 10 ms per sample is far beyond
     the joint velocity limits; the guess is the tracker's 8 s motion."""
     tracked = TrajectoryTracker(ICUB).track(circle(ICUB, n=40), -0.10, duration=8.0)
     wipe = tracked.wipe
     return solve_offline_ik(
-        ICUB, tracked.target_positions[wipe], tracked.q[wipe][0], 0.01, q_guess=tracked.q[wipe], **options
+        ICUB,
+        tracked.target_positions[wipe],
+        tracked.q[wipe][0],
+        0.01,
+        q_guess=tracked.q[wipe],
+        free_time=free_time,
+        config=config,
     )
 
 
