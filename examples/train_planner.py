@@ -30,10 +30,14 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true", help="16 demos, 1 epoch")
     parser.add_argument("--out", type=Path, default=Path("out/train_example"), help="working folder")
     args = parser.parse_args()
-    count, epochs = ("16", "1") if args.quick else ("40", "3")
+    # one worker on a few demos: starting a second process costs more than it saves
+    count, epochs, workers = ("16", "1", "1") if args.quick else ("40", "3", "2")
     data, runs = args.out / f"wipe{count}.h5", args.out / "gmm"
 
-    run("generate", "--task", "wipe", "--count", count, "--seed", "0", "--out", str(data), "--no-progress")
+    run(
+        "generate", "--task", "wipe", "--count", count, "--seed", "0", "--out", str(data),
+        "--workers", workers, "--no-progress",
+    )  # fmt: skip
     run(
         "train", "--planner", "gmm", "--data", str(data), "--out", str(runs), "--epochs", epochs,
         "--batch-size", "8", "--threads", "1", "--resume", "--no-progress",

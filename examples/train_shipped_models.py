@@ -16,7 +16,7 @@ stage 1 inserts object images cut from marker-free renders of fresh scenes (pape
 ``objects.npz``).
 
     python examples/train_shipped_models.py            # models/ (40-80 min per GMM round on 2 cores)
-    python examples/train_shipped_models.py --quick    # tiny sets, 1 epoch, into out/quick_models
+    python examples/train_shipped_models.py --quick    # tiny sets, 1 epoch, one worker, into out/quick_models
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ import argparse
 import itertools
 import json
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -144,7 +144,7 @@ QUICK = {
         name: (
             "gmm",
             "wipe",
-            16,
+            10,
             gmm_train_options(name, "--epochs 1 --batch-size 8 --threads 1", QUICK_DAGGER_ROUNDS),
             extra,
         )
@@ -182,7 +182,33 @@ def shipped(dagger_rounds: int) -> tuple[str, ...]:
 OBJECTS = (16, 10_000)
 #: The fresh validation sets: (demos, seed), generated with the model's options again by the test.
 VALIDATION = {"gmm_small": (12, 1000), "ddmp": (8, 1000)}
+#: ``--quick``'s validation sets: a few demos, as its training sets are tiny too (CI's smoke test
+#: spent a third of its time making the full ones).
+QUICK_VALIDATION = {"gmm_small": (4, 1000), "ddmp": (2, 1000)}
 SEED = 0
+
+
+class Recipe(NamedTuple):
+    """What one run makes.
+
+    Attributes:
+        specs: model name -> (planner, task, demos, train options, generate options), in
+            training order (:data:`FULL` or :data:`QUICK`).
+        dagger_rounds: the GMM's DAgger rounds after the first.
+        validation: ``"gmm_small"`` (every GMM round) and ``"ddmp"`` -> (demos, seed) of the
+            fresh validation set.
+        workers: ``generate``'s worker processes (the demos do not depend on it).
+    """
+
+    specs: dict[str, tuple[str, str, int, str, str]]
+    dagger_rounds: int
+    validation: dict[str, tuple[int, int]]
+    workers: int
+
+
+FULL_RECIPE = Recipe(FULL, GMM_DAGGER_ROUNDS, VALIDATION, workers=2)
+#: one worker: on a few demos, starting a second process costs more than it saves
+QUICK_RECIPE = Recipe(QUICK, QUICK_DAGGER_ROUNDS, QUICK_VALIDATION, workers=1)
 
 
 def arguments(task: str, count: int, seed: int, out: str) -> list[str]:
@@ -191,9 +217,16 @@ def arguments(task: str, count: int, seed: int, out: str) -> list[str]:
 
 
 def generate(
-    task: str, count: int, seed: int, path: Path, options: str = "", models: tuple[Path, ...] = ()
+    task: str,
+    count: int,
+    seed: int,
+    path: Path,
+    options: str = "",
+    models: tuple[Path, ...] = (),
+    workers: int = 2,
 ) -> None:
-    """``tableclean generate``; a ``--followup-planner`` file name is looked up in the folders ``models``."""
+    """``tableclean generate`` with ``workers`` processes; a ``--followup-planner`` file name is
+    looked up in the folders ``models``."""
     extra = options.split()
     if "--followup-planner" in extra:
         at = extra.index("--followup-planner") + 1
@@ -203,7 +236,9 @@ def generate(
                 f"{extra[at]}, the planner of the follow-ups, is in none of {models}: make it first"
             )
         extra[at] = str(found[0])
-    status = tableclean(["generate", *arguments(task, count, seed, str(path)), *extra])
+    status = tableclean(
+        ["generate", *arguments(task, count, seed, str(path)), *extra, "--workers", str(workers)]
+    )
     if status != 0:
         raise SystemExit(status)
 
@@ -251,24 +286,19 @@ def data_path(work: Path, task: str, count: int, options: str, seed: int = SEED)
 
 
 def ship(
-    name: str,
-    specs: dict[str, tuple[str, str, int, str, str]],
-    sources: tuple[str, ...],
-    work: Path,
-    out: Path,
-    models: tuple[Path, ...],
-    dagger_rounds: int,
+    name: str, recipe: Recipe, sources: tuple[str, ...], work: Path, out: Path, models: tuple[Path, ...]
 ) -> dict:
     """Generate model ``name``'s data, train it (resumably), write its slim checkpoint and JSON to ``out``.
 
-    ``specs[name]`` is its (planner, task, demos, train options, generate options); a follow-up
-    planner of the generate options is looked up in ``models``. With ``sources`` (model
-    names, itself last) it trains on their sets merged (``tableclean merge``), made earlier.
+    ``recipe.specs[name]`` is its (planner, task, demos, train options, generate options); a
+    follow-up planner of the generate options is looked up in ``models``. With ``sources``
+    (model names, itself last) it trains on their sets merged (``tableclean merge``), made earlier.
     """
+    specs, dagger_rounds = recipe.specs, recipe.dagger_rounds
     planner, task, count, options, extra = specs[name]
     data = data_path(work, task, count, extra)
     run = work / "runs" / name
-    generate(task, count, SEED, data, extra, models)
+    generate(task, count, SEED, data, extra, models, recipe.workers)
     merge_command: list[str] = []
     if sources:
         merged = [data_path(work, *specs[source][1:3], specs[source][4]) for source in sources]
@@ -292,9 +322,9 @@ def ship(
     model = load(out / f"{name}.pt")
     demo_type: type[WipeDemo] | type[SweepDemo] = WipeDemo if task == "wipe" else SweepDemo
     dataset: DemoDataset[Any] = DemoDataset(data, demo_type)
-    val_count, val_seed = VALIDATION["gmm_small" if name.startswith("gmm_small") else name]
+    val_count, val_seed = recipe.validation["gmm_small" if name.startswith("gmm_small") else name]
     val_data = data_path(work, task, val_count, extra, val_seed)
-    generate(task, val_count, val_seed, val_data, extra, models)
+    generate(task, val_count, val_seed, val_data, extra, models, recipe.workers)
     history = payload["history"]
     record = {
         "planner": planner,
@@ -366,14 +396,13 @@ def main() -> None:
     out.mkdir(parents=True, exist_ok=True)
     rounds = work / "models"  # the GMM rounds that do not ship
     rounds.mkdir(parents=True, exist_ok=True)
-    dagger_rounds = QUICK_DAGGER_ROUNDS if args.quick else GMM_DAGGER_ROUNDS
-    ships, merges = shipped(dagger_rounds), aggregated(dagger_rounds)
-    specs = QUICK if args.quick else FULL
-    for name in specs:
+    recipe = QUICK_RECIPE if args.quick else FULL_RECIPE
+    ships, merges = shipped(recipe.dagger_rounds), aggregated(recipe.dagger_rounds)
+    for name in recipe.specs:
         if args.only and name != args.only:
             continue
         target = out if name in ships else rounds
-        record = ship(name, specs, merges.get(name, ()), work, target, (out, rounds), dagger_rounds)
+        record = ship(name, recipe, merges.get(name, ()), work, target, (out, rounds))
         shown = {k: round(v, 4) for k, v in record["metrics"].items() if k.startswith("test")}
         print(
             f"{out / record['checkpoint']}: {record['epochs']} epochs, {record['train_seconds']} s; {shown}"

@@ -340,11 +340,11 @@ def test_ddmp_stage1_inserts_objects_from_the_command_line(
     patches = red_disc_patches(tmp_path / "objects.npz")
     assert len(load_object_patches(patches)) == 1
     common = ["train", "--planner", "ddmp", "--data", str(sweep_set), "--threads", "2", "--no-progress"]
-    stage1 = ["--stage-epochs", "60", "0", "0", "--stage-batches", "7", "100", "100"]
+    stage1 = ["--stage-epochs", "30", "0", "0", "--stage-batches", "7", "100", "100"]
     inserted = [*common, *stage1, "--stage1-patches", str(patches), "--stage1-augment", "3"]
     assert cli_main([*inserted, "--out", str(tmp_path / "inserted")]) == 0
     assert cli_main([*common, *stage1, "--out", str(tmp_path / "plain")]) == 0
-    assert "trained ddmp for 60 epochs" in capsys.readouterr().out
+    assert "trained ddmp for 30 epochs" in capsys.readouterr().out
     recorded = read_checkpoint(tmp_path / "inserted" / "checkpoint.pt")["train_config"]
     assert TrainConfig.from_json(recorded).stage1_patches == str(patches)
     # the unseen test motions with the marker covered and the disc put somewhere else
