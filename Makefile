@@ -1,6 +1,6 @@
 # The two commands of the README: `make demo` and `make test`.
-# Both create .venv on first use and reuse it afterwards; the venv is rebuilt
-# only when pyproject.toml changes.
+# Both create .venv on first use and reuse it afterwards; the packages are
+# reinstalled into it only when pyproject.toml changes.
 
 PYTHON ?= python3
 VENV := .venv
