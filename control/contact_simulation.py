@@ -527,10 +527,18 @@ def simulate_wipe(
         config: controller settings (default :class:`TorqueQPConfig`).
         table: the simulated table (default :class:`TableContact` at the reference height).
         gap: start height of the tool above the table [m].
+
+    Raises:
+        ControlInputError: the tool would start inside the table.
     """
     start = trajectory.position[0] + np.array([0.0, 0.0, gap])
+    table = table or TableContact(height=float(trajectory.position[0, 2]))
+    if start[2] < table.height:
+        raise ControlInputError(
+            f"the tool would start {table.height - start[2]:.4f} m inside the table (start z "
+            f"{start[2]:.4f} m, table {table.height:.4f} m): lower the table or raise the reference"
+        )
     q0 = ToolPlacer(robot).place(start, require_convergence=True).q
     controller = TorqueQPController(robot, config, posture=q0)
-    table = table or TableContact(height=float(trajectory.position[0, 2]))
     simulation = ContactSimulation(robot, table, q0, dt=controller.config.dt)
     return run_closed_loop(controller, simulation, trajectory)

@@ -19,11 +19,12 @@ Hard constraints:
   force is tied to the measured friction, below), so it needs no inner pyramid;
 - |tau| <= tau_max (the URDF effort limits);
 - joint position limits through the predicted position q + T qd + T^2 qdd for
-  T = dt (the next tick, with semi-implicit Euler), inside [lower, upper], and for
-  T = ``limit_horizon`` (a braking preview, so that the arm never arrives at a limit
-  faster than its torques can stop it), inside the limits tightened by
-  ``limit_margin``; joint velocity limits through qd + dt qdd;
-- the iCub shoulder cable constraints A q <= b on the same two predictions.
+  T = dt (the next tick, with semi-implicit Euler) and for T = ``limit_horizon`` (a
+  braking preview, so that the arm never arrives at a limit faster than its torques
+  can stop it), both inside the limits tightened by ``limit_margin``, so that the
+  contact model's one-tick error cannot push a joint past its real limit; joint
+  velocity limits through qd + dt qdd, inside (1 - ``velocity_margin``) of them;
+- the iCub shoulder cable constraints A q <= b - margin on the same two predictions.
 
 A position bound that the measured state already passes is relaxed to "no further"
 (the bound becomes q itself), so a disturbance never makes the QP infeasible.
@@ -54,7 +55,12 @@ depth f_goal / k_c under the reference height.
 Soft costs (weighted least squares):
 
 - tool position task with feed-forward: J_p qdd + a0 = a_ref + Kp (p_ref - p) + Kd (v_ref - v)
-  on x and y always, and on z only out of contact (in contact z follows the force);
+  on x and y always, and on z only out of contact (in contact z follows the force). In the
+  plane it is written a_ref + Kd (v_goal - v), v_goal = v_ref + Kp / Kd (p_ref - p), with
+  |v_goal| capped to ``tracking_speed_max`` and the whole demand to
+  ``tracking_acceleration_max`` (the same law wherever the reference is near the tool): a
+  reference step pulls the tool across the table at a bounded speed, where the contact
+  model still predicts the force;
 - palm-down orientation: J_w,xy qdd + w0_xy = Kp e_xy - Kd w_xy with e = z_tool x (-z),
   the rotation about the table normal (yaw) left free;
 - posture damping: qdd = Kp_q (q_posture - q) - Kd_q qd;
@@ -77,6 +83,7 @@ the QP declared infeasible (:class:`~tableclean.errors.InfeasibleQPError`, with 
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -135,10 +142,20 @@ class TorqueQPConfig:
             band when model error left the force above it; at k_c = 3 kN/m, 100 N/s is a
             penetration speed of 3 cm/s, which the wrist torques can make.
         limit_horizon: braking preview T [s] of the joint position and shoulder limits.
-        limit_margin: the preview keeps this far inside the position and shoulder limits [rad],
-            room for what the model does not predict (contact impacts, stick-slip).
+        limit_margin: the next tick and the preview keep this far inside the position and
+            shoulder limits [rad], room for what the model does not predict (contact
+            impacts, stick-slip, the contact force's one-tick error).
         approach_speed: top tool speed toward the table out of contact [m/s]; slow enough that
             the impact (d_c v) stays well under force_min.
+        velocity_margin: the next tick's joint speeds stay within (1 - margin) of the velocity
+            limits [-], room for the contact model's one-tick error (a 10 N misprediction on
+            the iCub wrist is a few percent of its limit in one tick).
+        tracking_speed_max: top tool speed the position task asks for in the table plane
+            [m/s]: the velocity goal v_ref + kp / kd (p_ref - p) is capped to it, so a
+            reference step (a jump of the plan, a far first point) is crossed at this speed
+            rather than at kp times the error; 2.5 times the path timing's speed cap.
+        tracking_acceleration_max: top tool acceleration the position task asks for in the
+            table plane [m/s^2]; 20 times the path timing's cap.
         kp_position: tool position stiffness [1/s^2]; 20 rad/s bandwidth.
         kd_position: tool velocity gain [1/s]; critical damping of kp_position.
         kp_orientation: palm-down stiffness [1/s^2].
@@ -174,7 +191,10 @@ class TorqueQPConfig:
     force_rate: float = 100.0
     limit_horizon: float = 0.02
     limit_margin: float = 0.01
+    velocity_margin: float = 0.05
     approach_speed: float = 0.03
+    tracking_speed_max: float = 0.5
+    tracking_acceleration_max: float = 10.0
     kp_position: float = 400.0
     kd_position: float = 40.0
     kp_orientation: float = 400.0
@@ -200,12 +220,19 @@ class TorqueQPConfig:
             "force_rate": self.force_rate,
             "limit_horizon": self.limit_horizon,
             "approach_speed": self.approach_speed,
+            "kd_position": self.kd_position,
+            "tracking_speed_max": self.tracking_speed_max,
+            "tracking_acceleration_max": self.tracking_acceleration_max,
             "eps": self.eps,
             "max_iterations": float(self.max_iterations),
         }
         for name, value in positive.items():
             if not (np.isfinite(value) and value > 0):
                 raise ControlInputError(f"TorqueQPConfig.{name} must be finite and > 0; got {value}")
+        if not self.velocity_margin < 1.0:
+            raise ControlInputError(
+                f"TorqueQPConfig.velocity_margin must be in [0, 1); got {self.velocity_margin}"
+            )
         if self.solver not in ("osqp", "daqp"):
             raise ControlInputError(f"TorqueQPConfig.solver must be 'osqp' or 'daqp'; got {self.solver!r}")
         values = [getattr(self, name) for name in self.__dataclass_fields__ if name != "solver"]
@@ -324,7 +351,7 @@ class TorqueQPController:
         self.posture = robot.neutral() if posture is None else robot.check_q(posture, name="posture")
         lim = robot.limits
         self._lower, self._upper = lim.lower, lim.upper
-        self._vmax, self._effort = lim.velocity, lim.effort
+        self._vmax, self._effort = lim.velocity * (1.0 - cfg.velocity_margin), lim.effort
         ineq = robot.joint_inequalities
         self._A_sh, self._b_sh = ineq.A, ineq.b
         m_sh = len(ineq.b)
@@ -405,6 +432,8 @@ class TorqueQPController:
         self._band_lo = cfg.force_min + cfg.force_margin
         self._band_hi = cfg.force_max - cfg.force_margin
         self._force_gain = dt / cfg.force_time_constant
+        self._kp_kd = cfg.kp_position / cfg.kd_position
+        self._speed_cap, self._accel_cap = cfg.tracking_speed_max, cfg.tracking_acceleration_max
         self._force_step = cfg.force_rate * dt
         inset = min(cfg.force_goal_inset, 0.5 * (self._band_hi - self._band_lo))
         self._f_target = min(max(cfg.force_desired, self._band_lo + inset), self._band_hi - inset)
@@ -544,10 +573,12 @@ class TorqueQPController:
         q1 = q + dt * qd
         qT = q + self._T * qd
         box_lo, box_hi = lo[rb], up[rb]
-        # next tick inside the limits; preview inside the limits tightened by the margin. A
-        # bound the state already passes becomes "no further" (max(bound, q)), so the QP
-        # stays feasible after a disturbance and the posture task brings the joint back.
-        lower, upper = self._lower, self._upper
+        # the next tick and the preview inside the limits tightened by the margin, room for
+        # the one-tick error of the contact model (the real limits then hold even when the
+        # reference pulls a joint onto its bound for seconds). A bound the state already
+        # passes becomes "no further" (max(bound, q)), so the QP stays feasible after a
+        # disturbance and the posture task brings the joint back.
+        lower, upper = self._lower_m, self._upper_m
         np.maximum(
             (np.minimum(lower, q) - q1) * self._inv_dt2,
             (np.minimum(self._lower_m, q) - qT) * self._inv_T2,
@@ -562,7 +593,7 @@ class TorqueQPController:
         np.minimum(box_hi, (self._vmax - qd) * self._inv_dt, out=box_hi)
         if self._m_sh:
             Aq = self._A_sh @ q
-            up[self._r_sh1] = np.maximum(self._b_sh, Aq) - self._A_sh @ q1
+            up[self._r_sh1] = np.maximum(self._b_sh_m, Aq) - self._A_sh @ q1
             up[self._r_sh2] = np.maximum(self._b_sh_m, Aq) - self._A_sh @ qT
         r_fn, r_c = self._r_fn, n
         if in_contact:
@@ -576,7 +607,19 @@ class TorqueQPController:
         # --- costs: sum of w ||rows x - target||^2 ------------------------------------
         kp, kd = cfg.kp_position, cfg.kd_position
         bt = self._bt
-        bt[:3] = a_ref + kp * (p_ref - p) + kd * (v_ref - vel[:3])
+        # in the plane: a_ref + kp e + kd (v_ref - v) written as a_ref + kd (v_goal - v) with
+        # v_goal = v_ref + kp / kd e, both capped; z is set below
+        gx = float(v_ref[0]) + self._kp_kd * float(p_ref[0] - p[0])
+        gy = float(v_ref[1]) + self._kp_kd * float(p_ref[1] - p[1])
+        speed = math.hypot(gx, gy)
+        if speed > self._speed_cap:
+            gx, gy = gx * self._speed_cap / speed, gy * self._speed_cap / speed
+        ax = float(a_ref[0]) + kd * (gx - float(vel[0]))
+        ay = float(a_ref[1]) + kd * (gy - float(vel[1]))
+        accel = math.hypot(ax, ay)
+        if accel > self._accel_cap:
+            ax, ay = ax * self._accel_cap / accel, ay * self._accel_cap / accel
+        bt[0], bt[1] = ax, ay
         if in_contact:
             bt[2] = 0.0
             w_z = 0.0

@@ -223,6 +223,41 @@ def test_torque_limits_hold_for_any_reference(
         simulation.reset(start.q, start.qd)
 
 
+def jumping_reference(robot: RobotModel) -> ToolTrajectory:
+    """1.5 s of a wipe circle whose reference then jumps between the reach band's corners every
+    0.15 s, with no feed-forward: steps the contact model cannot follow."""
+    if isinstance(robot, ICubArmModel):
+        position = icub_circle(1.5).position.copy()
+    else:
+        position = circle_wipe(KUKA_CENTER, KUKA_RADIUS, 0.0, 1.5, turns=0.25).position.copy()
+    ws = robot.workspace
+    for k in range(300, len(position), 150):
+        position[k:, 0] = ws.reach_x[(k // 150) % 2]
+        position[k:, 1] = ws.reach_y[(k // 150 + 1) % 2]
+    zero = np.zeros_like(position)
+    return ToolTrajectory(position, zero, zero, 1e-3)
+
+
+@pytest.mark.parametrize("arm", ["icub", "kuka"])
+def test_a_reference_jumping_for_seconds_in_contact_keeps_every_limit(
+    icub: ICubArmModel, kuka: KukaLwrModel, arm: str
+) -> None:
+    robot: RobotModel = icub if arm == "icub" else kuka
+    report = simulate_wipe(robot, jumping_reference(robot))
+    assert_safe(report)
+    assert report.normal_force.max() <= F_MAX
+    # the tool crosses the table at the capped speed, not at kp times a 20-40 cm error
+    cfg = TorqueQPConfig()
+    speed = np.linalg.norm(np.diff(report.tool_position[:, :2], axis=0), axis=1) / cfg.dt
+    assert speed.max() <= 1.2 * cfg.tracking_speed_max
+    assert speed.max() >= 0.5 * cfg.tracking_speed_max  # and it does cross
+
+
+def test_a_table_above_the_start_is_refused(icub: ICubArmModel) -> None:
+    with pytest.raises(ControlInputError, match="inside the table"):
+        simulate_wipe(icub, icub_circle(0.5), table=TableContact(ICUB_HEIGHT + 0.02))
+
+
 @pytest.mark.parametrize("field", ["q", "qd", "force", "position", "velocity", "acceleration"])
 @pytest.mark.parametrize("bad", [np.nan, np.inf, "short", "long", "text"])
 def test_bad_inputs_raise_the_package_error(
@@ -304,6 +339,9 @@ def test_a_state_beyond_osqps_infinity_raises_rather_than_repeat_the_last_comman
         {"friction": float("nan")},
         {"max_iterations": 0},
         {"solver": "cvxpy"},
+        {"velocity_margin": 1.0},
+        {"tracking_speed_max": 0.0},
+        {"kd_position": 0.0},
     ],
 )
 def test_bad_configurations_are_refused(changes: dict[str, Any]) -> None:
