@@ -121,6 +121,16 @@ SETTLE_FRACTION = 0.9
 RETURN_DIP = 1e-3
 
 
+def _real_number(value: object, name: str) -> float:
+    """``value`` as a float if it is one real number (a 0-d array too; not text, not a longer
+    array); else TrajectoryInputError."""
+    if isinstance(value, np.ndarray) and value.ndim == 0 and value.dtype.kind in "iuf":
+        return float(value)
+    if isinstance(value, (bool, str, bytes)) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise TrajectoryInputError(f"{name} must be a real number; got {value!r}")
+    return float(value)
+
+
 def _phase(sample: int, wipe_start: int, wipe_end: int) -> str:
     if sample < wipe_start:
         return "approach or descent"
@@ -151,10 +161,13 @@ class SpongeContact:
     force_target: float = 6.0
 
     def __post_init__(self) -> None:
-        if not (self.stiffness > 0 and 0 <= self.force_min <= self.force_target <= self.force_max):
+        finite = all(
+            math.isfinite(v) for v in (self.stiffness, self.force_min, self.force_target, self.force_max)
+        )
+        if not (finite and self.stiffness > 0 and 0 <= self.force_min <= self.force_target <= self.force_max):
             raise TrajectoryInputError(
-                "SpongeContact needs stiffness > 0 and 0 <= force_min <= force_target <= force_max; "
-                f"got {self}"
+                "SpongeContact needs finite values, stiffness > 0 and "
+                f"0 <= force_min <= force_target <= force_max; got {self}"
             )
 
     def height_band(self, table_height: float) -> tuple[float, float]:
@@ -413,7 +426,15 @@ class TrajectoryTracker:
     # --- input checks ------------------------------------------------------------
 
     def _checked_path(self, path: ArrayLike) -> tuple[FloatArray, FloatArray | None, ClipReport]:
-        arr = np.asarray(path, dtype=float)
+        try:
+            raw = np.asarray(path)
+            if raw.dtype.kind not in "biuf":  # complex, text, ragged lists
+                raise TypeError(f"dtype {raw.dtype}")
+            arr = np.asarray(raw, dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise TrajectoryInputError(
+                f"a table path must be an (N, 2) or (N, 3) array of real numbers; got {exc}"
+            ) from exc
         if arr.ndim != 2 or arr.shape[1] not in (2, 3):
             raise TrajectoryInputError(
                 f"a table path must have shape (N, 2) [m] or (N, 3) [m, m, rad]; got {arr.shape}"
@@ -443,7 +464,7 @@ class TrajectoryTracker:
         return clipped, yaw, report
 
     def _checked_height(self, table_height: float) -> float:
-        h = float(table_height)
+        h = _real_number(table_height, "the table height [m]")
         heights = self.robot.workspace.heights
         lo, hi = min(heights) - self.config.height_margin, max(heights) + self.config.height_margin
         if not (math.isfinite(h) and lo <= h <= hi):
@@ -457,7 +478,10 @@ class TrajectoryTracker:
     def _checked_dt(n: int, duration: float | None, dt: float | None) -> float:
         if (duration is None) == (dt is None):
             raise TrajectoryInputError("give exactly one of duration [s] or dt [s]")
-        step = float(dt) if dt is not None else float(duration) / (n - 1)  # type: ignore[arg-type]
+        if dt is not None:
+            step = _real_number(dt, "dt [s]")
+        else:
+            step = _real_number(duration, "duration [s]") / (n - 1)
         if not (math.isfinite(step) and 1e-4 <= step <= 1.0):
             raise TrajectoryInputError(f"the sample period must be in [1e-4, 1] s; got {step} s")
         return step

@@ -381,6 +381,8 @@ def test_a_motion_pressing_past_force_max_is_refused_and_a_smooth_one_keeps_the_
         tracker.track(circle(robot), -0.10, duration=10.0, q_start=q_in_table)
     with pytest.raises(TrajectoryInputError, match="force_min <= force_target <= force_max"):
         SpongeContact(force_target=30.0)
+    with pytest.raises(TrajectoryInputError, match="finite values"):
+        SpongeContact(force_max=float("inf"))  # an unbounded force band
 
 
 def test_points_off_the_table_are_clipped_with_a_warning_and_a_report() -> None:
@@ -411,6 +413,9 @@ def test_points_off_the_table_can_be_refused() -> None:
         (np.zeros(10), r"shape \(N, 2\)"),
         (np.full((10, 2), np.nan), "non-finite"),
         (np.full((10, 2), np.inf), "non-finite"),
+        (np.zeros((10, 2)) + 1j, "real numbers; got dtype complex"),
+        ("wipe", "real numbers; got dtype <U4"),
+        ([[0.0, 0.1], [0.1]], "real numbers; got setting an array element"),
     ],
 )
 def test_bad_paths_are_refused_with_the_package_error(path: np.ndarray, match: str) -> None:
@@ -438,6 +443,16 @@ def test_table_heights_out_of_reach_are_refused(height: float) -> None:
 def test_bad_tracker_settings_are_refused_where_they_are_made(field: str, bad: object, match: str) -> None:
     with pytest.raises(TrajectoryInputError, match=match):
         TrackerConfig(**{field: bad})  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize(
+    ("height", "timing"),
+    [(None, {"duration": 5.0}), ("-0.1", {"duration": 5.0}), (np.array([-0.1, -0.2]), {"duration": 5.0}),
+     (-0.1, {"dt": np.array([0.05, 0.1])}), (-0.1, {"duration": "5"})],
+)  # fmt: skip
+def test_heights_and_timings_that_are_not_one_number_are_refused(height: object, timing: dict) -> None:
+    with pytest.raises(TrajectoryInputError, match="must be a real number"):
+        TRACKERS["right"].track(circle(ROBOTS["right"]), height, **timing)  # type: ignore[arg-type]
 
 
 def test_timing_must_be_exactly_one_positive_value() -> None:
