@@ -29,7 +29,6 @@ checkpoint or the new one, never a torn file.
 from __future__ import annotations
 
 import os
-import pickle
 import zipfile
 from collections.abc import Mapping
 from pathlib import Path
@@ -90,11 +89,23 @@ def read_checkpoint(path: str | os.PathLike[str]) -> dict[str, Any]:
             types, or is not a tableclean checkpoint of this version.
     """
     source = Path(path)
+    if source.is_dir():
+        hint = (
+            " (a training run's folder holds checkpoint.pt)" if (source / "checkpoint.pt").is_file() else ""
+        )
+        raise CheckpointError(f"{source}: a folder, not a checkpoint; give the .pt file{hint}.")
     if not source.is_file():
         raise CheckpointError(f"{source}: no such checkpoint; train one with `tableclean train`.")
+    # torch.save writes a zip archive; anything else (text, JSON, a legacy pickle) is refused
+    # before torch's unpickler, which fails on such bytes with whatever error it meets
+    if not zipfile.is_zipfile(source):
+        raise CheckpointError(
+            f"{source}: not a checkpoint (not the zip archive torch.save writes); it is truncated, "
+            "corrupt or another kind of file. Retrain or restore it."
+        )
     try:
         payload = torch.load(source, map_location="cpu", weights_only=True)
-    except (RuntimeError, OSError, EOFError, pickle.UnpicklingError, zipfile.BadZipFile, ValueError) as exc:
+    except Exception as exc:  # a damaged archive fails in torch's reader with many error types
         raise CheckpointError(
             f"{source}: cannot be read as a checkpoint ({type(exc).__name__}: {str(exc)[:200]}); "
             "it is truncated, corrupt or not a tableclean checkpoint. Retrain or restore it."

@@ -108,6 +108,7 @@ from tableclean.errors import (
     DatasetError,
     DatasetVersionError,
     LearningInputError,
+    TableCleanError,
 )
 
 FloatArray = NDArray[np.float64]
@@ -458,6 +459,18 @@ def random_split(count: int, config: SplitConfig = SplitConfig()) -> DemoSplit:
 # --------------------------------------------------------------------------- HDF5 helpers
 
 
+#: What h5py and the decoding of its attributes raise on a file whose bytes were damaged
+#: after it was opened (a bad datatype message, undecodable text, a missing object).
+_READ_ERRORS = (OSError, RuntimeError, KeyError, ValueError, UnicodeError, TypeError)
+
+
+def _corrupt_error(path: Path, exc: BaseException) -> DatasetError:
+    return DatasetError(
+        f"{path}: the file is corrupt ({type(exc).__name__}: {str(exc)[:200]}); regenerate it with "
+        "`tableclean generate`, or copy it again."
+    )
+
+
 def _open_error(path: Path, exc: BaseException) -> DatasetError:
     return DatasetError(
         f"{path}: cannot be read as an HDF5 file ({exc}). It is truncated or corrupt: "
@@ -634,21 +647,28 @@ class DatasetWriter(Generic[DemoT]):
         except OSError as exc:
             raise _open_error(self.path, exc) from exc
         with handle:
-            _check_header(self.path, handle, self.demo_type.kind)
-            stored = handle.attrs.get("settings_json")
-            stored_seed = int(handle.attrs.get("seed", -1))
-            if stored != self.settings_json or stored_seed != self.seed:
-                differ = _settings_differences(stored, self.settings_json)
-                if stored_seed != self.seed:
-                    differ.insert(0, f"seed: stored {stored_seed}, given {self.seed}")
-                raise DatasetError(
-                    f"{self.path}: holds a set made with other settings or seed ({'; '.join(differ)}; "
-                    f"stored seed {handle.attrs.get('seed')}, settings {stored}); to resume, pass the "
-                    "same ones, or write to another path."
-                )
-            count = int(handle["data"].attrs["num_demos"])
-            if count and self.demo_type is SweepDemo:
-                self._task_parameter_dim = int(handle["data/demo_0/task_parameters"].shape[0])
+            try:
+                return self._existing_count(handle)
+            except TableCleanError:
+                raise
+            except _READ_ERRORS as exc:
+                raise _corrupt_error(self.path, exc) from exc
+
+    def _existing_count(self, handle: h5py.File) -> int:
+        _check_header(self.path, handle, self.demo_type.kind)
+        stored = handle.attrs.get("settings_json")
+        stored_seed = int(handle.attrs.get("seed", -1))
+        if stored != self.settings_json or stored_seed != self.seed:
+            differ = _settings_differences(stored, self.settings_json)
+            if stored_seed != self.seed:
+                differ.insert(0, f"seed: stored {stored_seed}, given {self.seed}")
+            raise DatasetError(
+                f"{self.path}: holds a set made with other settings or seed ({'; '.join(differ)}; "
+                f"stored seed {stored_seed}); to resume, pass the same ones, or write to another path."
+            )
+        count = int(handle["data"].attrs["num_demos"])
+        if count and self.demo_type is SweepDemo:
+            self._task_parameter_dim = int(handle["data/demo_0/task_parameters"].shape[0])
         return count
 
     def __enter__(self) -> DatasetWriter[DemoT]:
@@ -800,11 +820,17 @@ class DatasetWriter(Generic[DemoT]):
 def read_kind(path: str | os.PathLike[str]) -> str:
     """The kind (``"wipe"`` or ``"sweep"``) of the set at ``path``, without checking the demos."""
     path = Path(path)
+    if not path.is_file():
+        raise DatasetError(f"{path}: no such file; make one with `tableclean generate`.")
     try:
-        with h5py.File(path, "r") as handle:
-            kind = handle.attrs.get("kind")
+        handle = h5py.File(path, "r")
     except OSError as exc:
         raise _open_error(path, exc) from exc
+    try:
+        with handle:
+            kind = handle.attrs.get("kind")
+    except _READ_ERRORS as exc:
+        raise _corrupt_error(path, exc) from exc
     if kind not in _KINDS:
         raise DatasetError(f"{path}: expected kind 'wipe' or 'sweep', got {kind!r}; is it a tableclean set?")
     return str(kind)
@@ -837,10 +863,20 @@ class DemoDataset(Sequence[DemoT]):
             raise DatasetError(f"{self.path}: no such file; make one with `tableclean generate`.")
         self._handle: h5py.File | None = None
         self._pid = -1
+        try:
+            self._load(verify)
+        except TableCleanError:
+            raise
+        except _READ_ERRORS as exc:  # bytes HDF5 opens but cannot make sense of
+            raise _corrupt_error(self.path, exc) from exc
+
+    def _load(self, verify: bool) -> None:
+        demo_type = self.demo_type
         handle = self._file()
         _check_header(self.path, handle, demo_type.kind)
         attrs = handle.attrs
         self.settings_json = str(attrs["settings_json"])
+        self.settings_json.encode("utf-8")  # damaged bytes decode to surrogates, which do not encode
         self.seed = int(attrs["seed"])
         self.finalised = bool(attrs.get("finalised", False))
         data = handle["data"]
@@ -931,7 +967,20 @@ class DemoDataset(Sequence[DemoT]):
             else DemoSplit(np.zeros(0, np.int64), np.zeros(0, np.int64))
         )
         train, test = ([_demo_name(int(i)) for i in part] for part in split)
-        return _set_checksum(self.kind, self.settings_json, self.seed, self._checksums, train, test)
+        try:
+            return _set_checksum(self.kind, self.settings_json, self.seed, self._checksums, train, test)
+        except UnicodeError as exc:  # a demo checksum read back as undecodable text
+            raise _corrupt_error(self.path, exc) from exc
+
+    def require_demos(self, *names: SplitName) -> None:
+        """Raise DatasetError naming the first of the splits ``names`` that holds no demo
+        (training needs both, an evaluation the one it scores)."""
+        for name in names:
+            if not len(self.split(name)):
+                raise DatasetError(
+                    f"{self.path}: its {name} split is empty ({self._count} demos in all); "
+                    "generate a set of at least 2 demos (70 % go to train, the rest to test)."
+                )
 
     def split(self, name: SplitName = "train") -> NDArray[np.int64]:
         """Sorted demo indices of ``"train"``, ``"test"`` or ``"all"``.
@@ -961,15 +1010,23 @@ class DemoDataset(Sequence[DemoT]):
         """
         if self.demo_type is not WipeDemo:
             raise LearningInputError(f"{self.path}: a {self.kind} set's demos have no task.")
-        data = self._file()["data"]
-        return [str(data[_demo_name(i)].attrs["task"]) for i in range(self._count)]
+        try:
+            data = self._file()["data"]
+            return [str(data[_demo_name(i)].attrs["task"]) for i in range(self._count)]
+        except _READ_ERRORS as exc:
+            raise _corrupt_error(self.path, exc) from exc
 
     def __getitem__(self, index: int) -> DemoT:  # type: ignore[override]
         if not -self._count <= index < self._count:
             raise IndexError(f"demo index {index} out of range for {self._count} demos")
         index %= self._count
         name = _demo_name(index)
-        return _load_checked(self.path, self._file()[f"data/{name}"], name, self.demo_type)
+        try:
+            return _load_checked(self.path, self._file()[f"data/{name}"], name, self.demo_type)
+        except TableCleanError:
+            raise
+        except _READ_ERRORS as exc:
+            raise _corrupt_error(self.path, exc) from exc
 
     def __iter__(self) -> Iterator[DemoT]:
         for index in range(self._count):
@@ -994,7 +1051,7 @@ class DemoDataset(Sequence[DemoT]):
         try:
             group = self._file()[f"data/{name}"]
             return {n: group[n][()] for n in names}
-        except (OSError, KeyError) as exc:
+        except _READ_ERRORS as exc:
             raise DatasetError(
                 f"{self.path}: demo {name!r} cannot be read ({exc}); the file is corrupt."
             ) from exc
@@ -1085,7 +1142,8 @@ def merge_datasets(
 
     Raises:
         DatasetError: fewer than two sources, ``out`` among them, a source of another kind,
-            an unfinalised or corrupt source, or ``out`` holding another merge.
+            an unfinalised or corrupt source, no demo left after the task filters, or ``out``
+            holding another merge.
         LearningInputError: ``tasks`` not one entry per source, an unknown task, or a task
             filter on sweep sets.
     """
@@ -1130,6 +1188,11 @@ def merge_datasets(
                     seen.add(checksum)
                     picked.append((s, i, i in test))
         total = sum(len(d) for d in sets)
+        if not picked:
+            raise DatasetError(
+                f"merge: no demo is left of the {total} in the sources after the task filters; "
+                f"nothing was written to {out}. Keep a task the sources hold."
+            )
         with DatasetWriter(out, demo_type, settings={"merged": records}, seed=sets[0].seed) as writer:
             start = writer.existing_count()
             if start > len(picked):

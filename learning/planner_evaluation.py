@@ -362,8 +362,9 @@ def load_split(dataset: DemoDataset[Any], split: SplitName, fields: Sequence[str
         field -> (M, ...) stacked arrays, in the split's demo order.
 
     Raises:
-        DatasetError: an unsplit set, or an unreadable demo.
+        DatasetError: an unsplit set, an empty split, or an unreadable demo.
     """
+    dataset.require_demos(split)
     indices = dataset.split(split)
     rows = [dataset.read_fields(int(i), fields) for i in indices]
     return {name: np.stack([row[name] for row in rows]) for name in fields}

@@ -101,7 +101,13 @@ from torch import nn
 from torch.utils.data import DataLoader, Dataset
 from tqdm import tqdm
 
-from tableclean.errors import CheckpointError, CheckpointMismatchError, LearningInputError, TableCleanError
+from tableclean.errors import (
+    CheckpointError,
+    CheckpointMismatchError,
+    LearningInputError,
+    OutputPathError,
+    TableCleanError,
+)
 from tableclean.learning.augmentation import (
     ObjectPatch,
     SweepAugmentationConfig,
@@ -957,15 +963,20 @@ def train(
         TrainResult with the trained planner, the history and the checkpoint path.
 
     Raises:
-        DatasetError: a missing or corrupt set, or one of the other kind.
+        DatasetError: a missing or corrupt set, one of the other kind, or an empty split.
+        OutputPathError: ``out`` is a file.
         CheckpointError: a checkpoint in ``out`` without ``resume``, or an unreadable one.
         CheckpointMismatchError: a checkpoint of another config or data set.
     """
     ranks = _start_distributed(config)
+    # the set is checked before the folder is made, so a bad --data leaves nothing behind
+    dataset: DemoDataset[Any] = DemoDataset(data, WipeDemo if config.planner == "gmm" else SweepDemo)
+    dataset.require_demos("train", "test")
     folder = Path(out)
+    if folder.exists() and not folder.is_dir():
+        raise OutputPathError(f"--out {folder} is a file; give a folder")
     folder.mkdir(parents=True, exist_ok=True)
     checkpoint_path = folder / CHECKPOINT_NAME
-    dataset: DemoDataset[Any] = DemoDataset(data, WipeDemo if config.planner == "gmm" else SweepDemo)
     record = _dataset_record(dataset)
 
     payload: dict[str, Any] | None = None

@@ -526,6 +526,10 @@ class FiducialMarker:
         _set(self, "offset", _point2(self.offset, "offset"))
 
 
+#: The sweep camera's least height above the table top [m]: it looks down at the table.
+CAMERA_CLEARANCE = 0.1
+
+
 @dataclass(frozen=True)
 class CameraPose:
     """The fixed external camera of the sweep scene.
@@ -611,6 +615,14 @@ class SweepScene:
         _typed(self.table, "table", Table)
         _on_table([self.trash.position], self.table, "trash.position", indexed=False)
         _on_table([self.dustpan.position], self.table, "dustpan.position", indexed=False)
+        above = self.camera.position[2] - self.table.height
+        if above < CAMERA_CLEARANCE or self.camera.look_at[2] >= self.camera.position[2]:
+            raise SceneError(
+                "camera",
+                f"expected a camera at least {CAMERA_CLEARANCE} m above the table top (z = "
+                f"{self.table.height} m) looking down at it; got position {list(self.camera.position)}, "
+                f"look_at {list(self.camera.look_at)}",
+            )
 
 
 Scene = TableScene | SweepScene

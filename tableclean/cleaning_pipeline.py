@@ -887,10 +887,10 @@ def add_clean_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--seed", type=int, default=0, help="seed of the random scene (default 0)")
     parser.add_argument(
-        "--task", choices=CLEAN_TASKS, default="marker", help="dirt of the random scene (default marker)"
+        "--task", choices=CLEAN_TASKS, help="dirt of the random scene (default marker; not with --scene)"
     )
     parser.add_argument(
-        "--table-height", type=float, default=-0.10, help="h_t of the random scene [m] (default -0.10)"
+        "--table-height", type=float, help="h_t of the random scene [m] (default -0.10; not with --scene)"
     )
     parser.add_argument("--out", help="folder for the figures, the results JSON and the calibration")
     parser.add_argument("--json", action="store_true", help="print machine-readable JSON")
@@ -951,12 +951,29 @@ def run_clean(args: argparse.Namespace) -> int:
         check_output_folder(args.out)
     if args.html:
         check_output_file(args.html, "--html")
+    if args.view:
+        from tableclean.viewer import check_port
+
+        check_port(args.port)  # before the calibration writes anything
     if args.scene:
+        given = [
+            option
+            for option, value in (("--task", args.task), ("--table-height", args.table_height))
+            if value is not None
+        ]
+        if given:
+            raise SceneError(
+                " and ".join(given),
+                "only sets the random scene; the scene file has its own task and table. "
+                "Drop it or drop --scene",
+            )
         scene = load_table_scene(args.scene)
         source = args.scene
     else:
-        scene = random_table_scene(args.seed, args.task, args.arm or "right", args.table_height)
-        source = f"random {args.task} scene, seed {args.seed}"
+        task = args.task or "marker"
+        height = -0.10 if args.table_height is None else args.table_height
+        scene = random_table_scene(args.seed, task, args.arm or "right", height)
+        source = f"random {task} scene, seed {args.seed}"
     if args.robot not in CLEAN_ROBOTS:
         raise UnknownRobotError(
             f"`clean` runs paper 1 on the iCub; got --robot {args.robot!r}. "

@@ -37,6 +37,7 @@ from tableclean.cleaning_experiment import add_experiment_paper1_arguments, run_
 from tableclean.cleaning_pipeline import (
     LearnedPathPlanner,
     add_clean_arguments,
+    check_table_height,
     load_gmm_planner,
     run_clean,
 )
@@ -49,12 +50,14 @@ from tableclean.demo import (
     write_demo_outputs,
 )
 from tableclean.errors import (
+    CalibrationError,
     CalibrationFileError,
     CheckpointError,
     DatasetError,
     GenerationError,
     ImageFormatError,
     JointValueError,
+    OutOfReachError,
     TableCleanError,
     TrajectoryInputError,
 )
@@ -65,7 +68,7 @@ from tableclean.sim.wipe_teacher import TeacherConfig
 from tableclean.sweep_experiment import add_experiment_paper2_arguments, run_experiment_paper2
 from tableclean.sweep_pipeline import add_sweep_arguments, run_sweep
 from tableclean.viewer import add_view_arguments, run_view
-from tableclean.vision.atomic_files import check_output_folder
+from tableclean.vision.atomic_files import check_output_file, check_output_folder
 
 if TYPE_CHECKING:
     from tableclean.learning.ddmp_planner import DdmpPlanner
@@ -95,6 +98,10 @@ def _place_on_table(robot: RobotModel, height: float | None) -> dict[str, object
 def _demo(args: argparse.Namespace) -> int:
     if args.reps < 1:
         raise TrajectoryInputError(f"--reps must be >= 1; got {args.reps}")
+    try:
+        check_table_height(args.height)
+    except OutOfReachError as exc:
+        raise OutOfReachError(f"--height: {exc}") from None
     check_output_folder(args.out)
     placements = [_place_on_table(load_robot("icub", arm), args.height) for arm in ARMS]
     placements.append(_place_on_table(load_robot("kuka"), None))
@@ -209,6 +216,12 @@ def _calibrate(args: argparse.Namespace) -> int:
     camera = PinholeCamera.load_ini(args.camera, section) if args.camera else PinholeCamera()
     virtual = VirtualCamera(robot, camera, args.table_height, eye=args.eye)
     check_views: list[MarkerView] = []
+    if not args.image and (args.q or args.markers):
+        given = " and ".join(o for o, v in (("--q", args.q), ("--markers", args.markers)) if v)
+        raise CalibrationError(
+            f"{given} describe(s) --image views; without --image the simulated marked table is used. "
+            "Give the images too, or drop them"
+        )
     if args.image:
         if args.q and len(args.q) != len(args.image):
             raise JointValueError(
@@ -305,7 +318,7 @@ def _generate(args: argparse.Namespace) -> int:
     from tableclean.sim.wipe_demos import WipeDemoSettings, generate_wipe_dataset
 
     count = _DEFAULT_COUNTS[args.task] if args.count is None else args.count
-    out = Path(args.out or f"out/{args.task}_demos.h5")
+    out = check_output_file(args.out or f"out/{args.task}_demos.h5", "--out")
     try:
         if args.task == "sweep" and args.followup_planner is not None:
             raise GenerationError("--followup-planner is for wipe demos; sweep demos have no follow-ups")
@@ -371,6 +384,7 @@ def _generate(args: argparse.Namespace) -> int:
 def _merge(args: argparse.Namespace) -> int:
     from tableclean.learning.demo_dataset import SweepDemo, WipeDemo, merge_datasets, read_kind
 
+    check_output_file(args.out, "--out")
     kinds = {path: read_kind(path) for path in args.sources}
     if len(set(kinds.values())) > 1:
         listed = ", ".join(f"{path} ({kind})" for path, kind in kinds.items())
@@ -666,7 +680,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--check", type=_at_least(0), default=5, help="simulated other postures to check G on (default 5)"
     )
     cal.add_argument("--no-errors", action="store_true", help="simulate a robot without kinematic errors")
-    cal.add_argument("--seed", type=int, default=0, help="seed of the simulated world (default 0)")
+    cal.add_argument("--seed", type=_at_least(0), default=0, help="seed of the simulated world (default 0)")
     cal.add_argument("--out", help="calibration file (default out/calibration_<arm>.json)")
     cal.add_argument("--png", help="before/after figure (default: the calibration file with .png)")
     cal.add_argument("--json", action="store_true", help="print machine-readable JSON")
@@ -902,10 +916,17 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"tableclean {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except OSError as exc:  # a path the run could not read or write, found where it was used
-        where = f" {exc.filename}" if exc.filename else ""
+        where = f" {exc.filename}:" if exc.filename else ""
         print(
-            f"tableclean {args.command}: error:{where}: {exc.strerror or exc}; check the path and its "
+            f"tableclean {args.command}: error:{where} {exc.strerror or exc}; check the path and its "
             "permissions",
             file=sys.stderr,
         )
         return 2
+    except KeyboardInterrupt:  # generate, merge and train say more themselves and resume
+        print(
+            f"tableclean {args.command}: interrupted; every file written so far is complete (each is "
+            "written whole or not at all), the rest was not written",
+            file=sys.stderr,
+        )
+        return 130

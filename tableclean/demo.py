@@ -81,7 +81,7 @@ def run_demo_tasks(
         pipeline = CleaningPipeline(scene, planner, config=CleanConfig(repetitions=reps))
         if progress:
             print(
-                f"paper 1, {task}: {DEMO_ARM} arm, h_t = {DEMO_TABLE_HEIGHT:g} m, {reps} repetitions",
+                f"paper 1, {task}: {DEMO_ARM} arm, h_t = {table_height:g} m, {reps} repetitions",
                 flush=True,
             )
         runs.append(pipeline.run(on_repetition=_printer(task) if progress else None))

@@ -428,6 +428,10 @@ def run_sweep(args: argparse.Namespace) -> int:
         check_output_folder(args.out)
     if args.html:
         check_output_file(args.html, "--html")
+    if args.view:
+        from tableclean.viewer import check_port
+
+        check_port(args.port)
     if args.scene:
         scene = load_sweep_scene(args.scene)
         source = args.scene

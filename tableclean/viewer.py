@@ -482,6 +482,21 @@ def _port_is_free(port: int) -> bool:
     return True
 
 
+#: Ports a live viewer tries, from the one asked for up.
+PORT_ATTEMPTS = 50
+
+
+def check_port(port: int, attempts: int = PORT_ATTEMPTS) -> int:
+    """``port`` if the live viewer can try it and the ``attempts - 1`` ports above it.
+
+    Raises:
+        ViewerError: not an integer in [1, 65535 - attempts].
+    """
+    if not (isinstance(port, int) and 1 <= port <= 65535 - attempts):
+        raise ViewerError(f"--port must be an integer in [1, {65535 - attempts}]; got {port!r}")
+    return port
+
+
 class LiveServer:
     """Meshcat's websocket server (its ``ZMQWebSocketBridge``) on 127.0.0.1, in a thread of this process.
 
@@ -499,9 +514,10 @@ class LiveServer:
         ViewerError: no free port in the range, or the server did not start.
     """
 
-    def __init__(self, port: int = DEFAULT_PORT, attempts: int = 50, timeout: float = 20.0) -> None:
-        if not (isinstance(port, int) and 1 <= port <= 65535 - attempts):
-            raise ViewerError(f"port must be an integer in [1, {65535 - attempts}]; got {port!r}")
+    def __init__(
+        self, port: int = DEFAULT_PORT, attempts: int = PORT_ATTEMPTS, timeout: float = 20.0
+    ) -> None:
+        check_port(port, attempts)
         self._ready = threading.Event()
         self._error: BaseException | None = None
         self._bridge: Any = None
@@ -1589,6 +1605,10 @@ def run_view(args: argparse.Namespace) -> int:
     html = args.html if args.html is not None else (None if args.live else "replay.html")
     if html is not None:
         check_output_file(html, "--html")
+    if args.live:
+        check_port(args.port)
+    if args.hold is not None and not (math.isfinite(args.hold) and args.hold >= 0):
+        raise ViewerError(f"--hold must be a number of seconds >= 0; got {args.hold}")
     if args.task == "sweep":
         outcome = Sweeping(random_sweep_start(args.seed), load_ddmp_planner(args.checkpoint)).run()
         replay = replay_sweep(outcome, html=html, live=args.live, port=args.port)

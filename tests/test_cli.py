@@ -56,7 +56,59 @@ def test_unreachable_height_is_a_clear_error_not_a_traceback(
 ) -> None:
     assert main(["demo", "--placement-only", "--height", "5"]) == 2
     err = capsys.readouterr().err
-    assert "did not reach" in err and "out of reach" in err
+    assert "--height: table height 5.0 m is outside what the iCub reaches" in err
+    assert main(["demo", "--placement-only", "--height", "nan"]) == 2
+    assert "--height: table height nan m" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["calibrate", "--q", "0,0,0"], "--q describe(s) --image views; without --image"),
+        (["calibrate", "--markers", "{folder}/m.json"], "--markers describe(s) --image views"),
+        (["clean", "--view", "--port", "70000", "--out", "{folder}/o"], "must be an integer in [1, 65485]"),
+        (["sweep", "--view", "--port", "0"], "--port must be an integer"),
+        (["view", "--live", "--hold", "-1"], "--hold must be a number of seconds >= 0; got -1.0"),
+        (["view", "--live", "--hold", "nan"], "--hold must be a number of seconds >= 0; got nan"),
+        (["clean", "--scene", "{marker}", "--task", "lentils"], "--task: only sets the random scene"),
+        (["clean", "--scene", "{marker}", "--table-height", "-0.15"], "--table-height: only sets"),
+        (["sweep", "--scene", "{camera_under}"], "expected a camera at least 0.1 m above"),
+        (["train", "--data", "{folder}/none.h5", "--out", "{folder}/o"], "none.h5: no such file"),
+        (["sweep", "--checkpoint", "{folder}/text.pt"], "text.pt: not a checkpoint (not the zip archive"),
+    ],
+)  # fmt: skip
+def test_options_that_cannot_work_are_refused_before_anything_is_written(
+    argv: list[str], message: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from tableclean.cleaning_pipeline import random_table_scene
+    from tableclean.sim.scene import save_scene, scene_to_json
+    from tableclean.sim.scene_generators import random_sweep_scene
+
+    inputs = tmp_path / "inputs"
+    inputs.mkdir()
+    save_scene(random_table_scene(0, "marker", "right", -0.10), inputs / "marker.json")
+    under = json.loads(scene_to_json(random_sweep_scene(0)))
+    under["camera"]["position"] = [0.55, 0.0, -1.0]  # under the table, looking up at it
+    (inputs / "under.json").write_text(json.dumps(under))
+    (inputs / "text.pt").write_text("hello\n")
+    names = {
+        "{folder}": str(inputs),
+        "{marker}": str(inputs / "marker.json"),
+        "{camera_under}": str(inputs / "under.json"),
+    }
+    before = sorted(p.name for p in inputs.iterdir())
+    for key, value in names.items():
+        argv = [a.replace(key, value) for a in argv]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"tableclean {argv[0]}: error: ") and message in err, err
+    assert sorted(p.name for p in inputs.iterdir()) == before
+
+
+def test_a_negative_calibration_seed_is_an_option_error(capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit):
+        main(["calibrate", "--seed", "-1"])
+    assert "--seed: expected an integer >= 0; got -1" in capsys.readouterr().err
 
 
 def test_bad_repetition_count_is_a_clear_error(capsys: pytest.CaptureFixture[str]) -> None:
@@ -105,3 +157,17 @@ def test_an_os_error_met_on_the_way_is_a_message_not_a_traceback(
     err = capsys.readouterr().err
     assert err.startswith("tableclean calibrate: error: ") and "check the path and its permissions" in err
     assert "Traceback" not in err
+
+
+def test_an_interrupted_command_says_so_without_a_traceback(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import tableclean.cli
+
+    def interrupted(args: object) -> int:
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(tableclean.cli, "run_sweep", interrupted)
+    assert main(["sweep"]) == 130
+    err = capsys.readouterr().err
+    assert err.startswith("tableclean sweep: interrupted; every file written so far is complete")

@@ -17,7 +17,13 @@ import pytest
 import torch
 from torch.utils.data import DataLoader
 
-from tableclean.errors import DatasetChecksumError, DatasetError, DatasetVersionError, LearningInputError
+from tableclean.errors import (
+    DatasetChecksumError,
+    DatasetError,
+    DatasetVersionError,
+    LearningInputError,
+    TableCleanError,
+)
 from tableclean.learning.demo_dataset import (
     SCHEMA_VERSION,
     DatasetWriter,
@@ -196,6 +202,39 @@ def test_truncated_file_is_refused(tmp_path: Path) -> None:
         raw.truncate(int(size * 0.6))
     with pytest.raises(DatasetError, match="truncated or corrupt"):
         DemoDataset(path, WipeDemo)
+
+
+def test_damaged_metadata_anywhere_is_refused_with_the_package_error(tmp_path: Path) -> None:
+    """32 bytes damaged at offsets through the header, the attributes and the index: h5py
+    then fails with RuntimeError, OSError, KeyError or undecodable text, all reported as the
+    set being corrupt, or the set still reads (the damage hit padding or a checksummed array)."""
+    source = tmp_path / "w.h5"
+    write_wipe(source, count=3, batch=3, compression=None)
+    original = source.read_bytes()
+    refused = 0
+    for offset in range(0, 6000, 97):
+        damaged = bytearray(original)
+        damaged[offset : offset + 32] = bytes(b ^ 0xA5 for b in damaged[offset : offset + 32])
+        path = tmp_path / f"d{offset}.h5"
+        path.write_bytes(bytes(damaged))
+        try:
+            read_kind(path)
+            lazy = DemoDataset(path, WipeDemo, verify=False)
+            _ = lazy.checksum, lazy.tasks(), [lazy.read_fields(i, ("trajectory",)) for i in range(len(lazy))]
+            DemoDataset(path, WipeDemo)
+        except TableCleanError:
+            refused += 1
+        path.unlink()
+    assert refused > 20  # most of these offsets hold metadata
+
+
+def test_an_empty_split_is_named_before_training_or_scoring(tmp_path: Path) -> None:
+    path = tmp_path / "one.h5"
+    write_wipe(path, count=1, batch=1)
+    dataset = DemoDataset(path, WipeDemo)
+    dataset.require_demos("train")
+    with pytest.raises(DatasetError, match="its test split is empty \\(1 demos in all\\); generate"):
+        dataset.require_demos("train", "test")
 
 
 def test_other_schema_version_kind_or_format_is_refused(tmp_path: Path) -> None:
@@ -454,6 +493,10 @@ def test_merge_takes_only_the_kept_tasks_of_a_filtered_source(tmp_path: Path) ->
         with pytest.raises(LearningInputError, match=message):
             merge_datasets(tmp_path / "bad.h5", [first.path, second.path], WipeDemo, tasks=tasks)
     assert not (tmp_path / "bad.h5").exists()
+    markers = [write_set(tmp_path / f"m{k}.h5", range(k, k + 12, 2), split_seed=3).path for k in (0, 12)]
+    with pytest.raises(DatasetError, match="no demo is left of the 12 in the sources"):  # even: marker
+        merge_datasets(tmp_path / "none.h5", markers, WipeDemo, tasks=[("wipe-lentils",), ("wipe-lentils",)])
+    assert not (tmp_path / "none.h5").exists()
 
 
 def test_interrupted_merge_resumes_to_the_same_set(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:

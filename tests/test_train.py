@@ -251,6 +251,18 @@ def test_checkpoint_round_trip_and_corrupt_files(tmp_path: Path) -> None:
         read_checkpoint(tmp_path / "obj.pt")
     with pytest.raises(CheckpointError, match="no such"):
         read_checkpoint(tmp_path / "missing.pt")
+    # text torch's unpickler would fail on with KeyError, IndexError or struct.error
+    for name, text in [
+        ("hello.pt", "hello\n"),
+        ("abc.pt", "abc"),
+        ("metrics.pt", "epoch,loss\n1,0.5"),
+        ("g.pt", "G"),
+    ]:
+        (tmp_path / name).write_text(text)
+        with pytest.raises(CheckpointError, match="not the zip archive torch"):
+            read_checkpoint(tmp_path / name)
+    with pytest.raises(CheckpointError, match="a folder, not a checkpoint"):
+        read_checkpoint(tmp_path)
 
 
 def test_epoch_batches_split_each_global_batch_across_ranks() -> None:
