@@ -312,8 +312,9 @@ class WipeAugmentationConfig:
 
     def __post_init__(self) -> None:
         _check_common(self.factor, self.seed)
-        _check_range("max_shift_m", (0.0, self.max_shift_m[0]), 0.0, 1.0)
-        _check_range("max_shift_m", (0.0, self.max_shift_m[1]), 0.0, 1.0)
+        shift = tuple(self.max_shift_m)
+        if len(shift) != 2 or not all(0.0 <= float(m) <= 1.0 for m in shift):
+            raise LearningInputError(f"max_shift_m: expected (x, y) with each in [0, 1] [m], got {shift}.")
         _check_range("gain_range", self.gain_range, 0.0, 10.0)
         _check_range("tint_range", self.tint_range, 0.0, 10.0)
         p_u, p_p = self.uniform_probability, self.perlin_probability

@@ -514,3 +514,5 @@ def test_the_augmentation_shift_can_be_narrowed_or_turned_off() -> None:
         TrainConfig(augment_max_shift_m=(0.1, 0.1, 0.1))  # type: ignore[arg-type]
     with pytest.raises(LearningInputError, match="max_shift_m"):
         TrainConfig(augment_max_shift_m=(-0.1, 0.1))
+    with pytest.raises(LearningInputError, match=r"got \(nan, 0.0\)"):  # in the order given
+        TrainConfig(augment_max_shift_m=(float("nan"), 0.0))
