@@ -66,10 +66,12 @@ def test_calibrate_from_an_image_file(tmp_path: Path, capsys: pytest.CaptureFixt
         ["calibrate", "--image", str(image), "--q", q, "--markers", str(positions), "--out", str(out)]
     )
     assert code == 0
-    assert (
-        "marker error: 0.1 px -> 0.1 px" in capsys.readouterr().out
-        or TableCalibration.load(out).mean_error_before < 0.5
-    )
+    printed = re.search(r"marker error: ([0-9.]+) px -> ([0-9.]+) px", capsys.readouterr().out)
+    assert printed is not None
+    calibration = TableCalibration.load(out)
+    # the scene has no kinematic errors: G stays near the identity and the markers land on their pixels
+    assert float(printed.group(2)) < 1.0 and calibration.mean_error_after < 1.0
+    assert float(printed.group(1)) == pytest.approx(calibration.mean_error_before, abs=0.05)
 
 
 @pytest.mark.parametrize(
@@ -115,9 +117,12 @@ def test_bad_input_is_a_clear_error_and_writes_no_file(
 
 
 @pytest.mark.parametrize("args", [["--views", "0"], ["--check", "-1"], ["--arm", "middle"]])
-def test_bad_options_are_rejected_by_the_parser(args: list[str], tmp_path: Path) -> None:
-    with pytest.raises(SystemExit):
+def test_bad_options_are_rejected_by_the_parser(
+    args: list[str], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    with pytest.raises(SystemExit) as exc:
         main(["calibrate", *args, "--out", str(tmp_path / "c.json")])
+    assert exc.value.code == 2 and f"argument {args[0]}:" in capsys.readouterr().err
     assert not (tmp_path / "c.json").exists()
 
 

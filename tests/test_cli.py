@@ -48,7 +48,7 @@ def test_demo_writes_the_report_the_figures_and_the_replay(
     assert "<html" in html[:1000].lower() and "three" in html.lower()
     results = json.loads((tmp_path / "results.json").read_text())
     assert [c["task"] for c in results["cleaning"]] == ["marker", "lentils"]
-    assert isinstance(results["sweep"]["success"], bool)
+    assert results["sweep"]["success"] is True  # the demo's seeded sweep lands in the dustpan
 
 
 def test_unreachable_height_is_a_clear_error_not_a_traceback(

@@ -10,6 +10,7 @@ import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from tableclean.errors import LearningInputError
 from tableclean.learning.ddmp_planner import (
     DdmpNetwork,
     DdmpPlanner,
@@ -153,9 +154,9 @@ def test_goal_change_and_temporal_scaling_work_as_for_a_plain_dmp(planner: DdmpP
     # tau stretches time only: the same path at the same clock samples, 2.5 times slower
     np.testing.assert_allclose(slow.trajectory, base.trajectory, atol=1e-9)
     np.testing.assert_allclose(slow.times, 2.5 * base.times)
-    with pytest.raises(Exception, match="tau"):
+    with pytest.raises(LearningInputError, match="tau"):
         planner.plan(image(1), PlanOptions(tau=-1.0))
-    with pytest.raises(Exception, match="goal"):
+    with pytest.raises(LearningInputError, match="goal"):
         planner.plan(image(1), PlanOptions(goal=[1.0, 2.0]))
 
 

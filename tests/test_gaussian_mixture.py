@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from gmr import GMM
 from scipy.optimize import linear_sum_assignment
 
 from tableclean.errors import LearningInputError, NotFittedError
-from tableclean.learning import GaussianMixture, gaussian_mixture_regression_numpy, kmeans_plusplus
+from tableclean.learning import GaussianMixture, kmeans_plusplus
 
 # five (t, x, y) components of a cleaning stroke [s, m, m], 20 cm apart, 2 cm spread
 TRUE_MEANS = np.array(
@@ -69,8 +70,10 @@ def test_regress_is_gmr_on_the_fitted_mixture() -> None:
     gmm = GaussianMixture(5, random_state=0).fit(sample_mixture(6))
     times = np.linspace(0.0, 1.0, 11)
     assert gmm.means_ is not None and gmm.covariances_ is not None
-    expected = gaussian_mixture_regression_numpy(gmm.means_, gmm.covariances_, times, gmm.priors_)
-    np.testing.assert_array_equal(gmm.regress(times).means, expected.means)
+    # the gmr library's conditional means of the fitted mixture, one time at a time
+    reference = GMM(5, priors=gmm.priors_, means=gmm.means_, covariances=gmm.covariances_, random_state=0)
+    expected = np.array([reference.condition([0], [t]).to_mvn().mean for t in times])
+    np.testing.assert_allclose(gmm.regress(times).means, expected, atol=1e-10)
     # the regression passes through the component means at their times
     np.testing.assert_allclose(gmm.regress(TRUE_MEANS[:, 0]).means, TRUE_MEANS[:, 1:], atol=0.01)
 

@@ -150,10 +150,13 @@ def test_generate_sweep_writes_a_sweep_set(tmp_path: Path, capsys: pytest.Captur
         ["--reverse-probability", "-0.1"],
     ],
 )
-def test_bad_generate_options_are_rejected_by_the_parser(args: list[str], tmp_path: Path) -> None:
+def test_bad_generate_options_are_rejected_by_the_parser(
+    args: list[str], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     with pytest.raises(SystemExit) as exc:
         main(["generate", "--out", str(tmp_path / "x.h5"), *args])
     assert exc.value.code == 2
+    assert f"argument {args[0]}:" in capsys.readouterr().err  # the option named, not another error
     assert not (tmp_path / "x.h5").exists()
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import numpy as np
@@ -52,7 +53,7 @@ def test_load_round_trips_both_planners(kind: str, tmp_path: Path) -> None:
 def test_the_weights_checksum_names_the_weights_whatever_else_the_checkpoint_holds(tmp_path: Path) -> None:
     planner = gmm_planner()
     digest = planner.weights_checksum()
-    assert len(digest) == 64 and int(digest, 16) >= 0
+    assert re.fullmatch("[0-9a-f]{64}", digest)
     plain = save(planner, tmp_path / "plain.pt")
     payload = {
         "planner": "gmm",

@@ -193,7 +193,10 @@ def test_gmm_small_shows_its_network_the_pixels_its_training_images_showed() -> 
 
 
 def test_shipped_ddmp_met_issue_7_targets_on_its_test_split() -> None:
-    """Marker < 1.5 px horizontal and < 3 px vertical; forcing NRMS < 5 % per DoF (x, y, yaw)."""
+    """Marker < 1.5 px horizontal and < 3 px vertical; forcing NRMS < 5 % per DoF (x, y, yaw).
+
+    What the training run recorded on its test split; the test below measures the model again
+    on fresh scenes."""
     metrics = _record("ddmp")["metrics"]
     assert metrics["test_error_h_px"] < 1.5 and metrics["test_error_v_px"] < 3.0
     for dof in ("x", "y", "yaw"):
@@ -220,7 +223,14 @@ def test_shipped_model_reproduces_its_validation_metrics(name: str, tmp_path: Pa
     if record["planner"] == "gmm":
         assert abs(measured["all_mae_m"] - test["test_mae_m"]) < 0.015
         assert np.isfinite(measured["all_distance_m"])
+        # measured here, not read from the JSON: well under the mean path's error (0.37-0.43 of it)
+        assert measured["all_mae_m"] < 0.5 * measured["all_mean_path_mae_m"]
     else:
         for key in ("error_h_px", "error_v_px"):
             assert abs(measured[f"all_{key}"] - test[f"test_{key}"]) < 3.0, key
         assert measured["all_forcing_nrms_max"] < 2.0 * test["test_forcing_nrms_max"] + 0.02
+        # issue 7's limits on the fresh scenes: forcing NRMS < 5 % per DoF, the marker within
+        # 3 px (its test split met < 1.5 px horizontally; these 8 scenes give 2.05 px)
+        for dof in ("x", "y", "yaw"):
+            assert measured[f"all_forcing_nrms_{dof}"] < 0.05, dof
+        assert measured["all_error_h_px"] < 3.0 and measured["all_error_v_px"] < 3.0

@@ -78,6 +78,8 @@ def test_quick_run_writes_the_documented_json_table_and_figures(quick_run: Path)
     assert report["conditions"]["unseen_object"]["ddmp"]["trials_detail"][0]["shape"] == "star"
     # the teacher put 200 of 200 training-region objects into the pan when it was written
     assert report["conditions"]["training"]["teacher"]["successes"] == 2
+    # and the shipped planner both of its seeded training-region trials (24 of 24 in the full run)
+    assert report["conditions"]["training"]["ddmp"]["successes"] == 2
     table = (quick_run / "results.md").read_text()
     for name in CONDITIONS:
         for method in METHODS:

@@ -117,6 +117,9 @@ def assert_same_weights(a: dict[str, torch.Tensor], b: dict[str, torch.Tensor], 
 
 
 FAST_GMM = TrainConfig(epochs=40, batch_size=14, seed=3, threads=1)
+#: bf16 autocast learns later than fp32 on the same run (0.69 of the mean path's error after
+#: 32 epochs, 0.24 after 40; fp32 0.26): the whole run, and fp32's bound
+BF16_EPOCHS, BF16_MAE_RATIO = FAST_GMM.epochs, 0.6
 
 
 def test_gmm_training_beats_the_mean_trajectory_on_the_test_split(wipe_set: Path, tmp_path: Path) -> None:
@@ -179,8 +182,14 @@ def test_seeded_runs_are_reproducible_and_bf16_trains(wipe_set: Path, tmp_path: 
     train(config, wipe_set, tmp_path / "a", progress=False)
     train(config, wipe_set, tmp_path / "b", progress=False)
     assert_same_weights(weights(tmp_path / "a/checkpoint.pt"), weights(tmp_path / "b/checkpoint.pt"), 0.0)
-    bf16 = train(TrainConfig(epochs=2, batch_size=14, bf16=True), wipe_set, tmp_path / "c", progress=False)
+    bf16 = train(
+        dataclasses.replace(FAST_GMM, epochs=BF16_EPOCHS, bf16=True), wipe_set, tmp_path / "c", progress=False
+    )
     assert all(np.isfinite(row["train_loss"]) for row in bf16.history)
+    # and it learns: below the mean path, and below where it started
+    last = bf16.history[-1]
+    assert last["test_mae_m"] < BF16_MAE_RATIO * last["test_mae_mean_m"]
+    assert last["test_mae_m"] < bf16.history[0]["test_mae_m"]
 
 
 def test_resume_after_sigkill_gives_the_weights_of_an_uninterrupted_run(

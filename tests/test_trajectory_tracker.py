@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import placo
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from tableclean.cleaning_pipeline import random_table_scene
@@ -175,7 +175,7 @@ def test_the_idle_arm_stays_clear_of_the_table_while_the_other_one_wipes(arm: st
     neutral = dict(zip(arm_joint_names(idle_arm)[3:], map(float, NEUTRAL_ARM), strict=True))
     hanging = ICubArmModel(arm, locked=neutral)
     hanging_tracker = TrajectoryTracker(hanging)
-    lowest, through = np.inf, 0
+    lowest, through, kept_above = np.inf, 0, 0
     for k, height in enumerate((-0.01, -0.05, -0.10, -0.15)):
         scene = random_table_scene(7000 + k, "lentils" if k % 2 else "marker", arm, height)
         teacher = marker_wipe if scene.strokes else lentil_drag
@@ -192,8 +192,10 @@ def test_the_idle_arm_stays_clear_of_the_table_while_the_other_one_wipes(arm: st
             except (UnsafeCommandError, TrackingError):
                 continue
             assert _idle_arm_clearance(hanging, kept.q, height) >= TABLE_CLEARANCE
+            kept_above += 1
     assert lowest > 0.10
     assert through >= 2  # the hanging arm went through the table on the lower tables
+    assert kept_above >= 1  # and its own tracker kept it above at least once, not only refused
 
 
 def test_a_wipe_near_the_near_right_corner_keeps_the_idle_arm_above_the_table() -> None:
@@ -465,6 +467,10 @@ def test_timing_must_be_exactly_one_positive_value() -> None:
         TRACKERS["right"].track(path, -0.1, dt=-1.0)
 
 
+#: A short wipe inside the right arm's reach band, tracked without refusal.
+TRACKABLE_POINTS = [(-0.38, 0.15), (-0.36, 0.17), (-0.34, 0.15), (-0.36, 0.13), (-0.38, 0.15)]
+
+
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(
     points=st.lists(
@@ -478,6 +484,7 @@ def test_timing_must_be_exactly_one_positive_value() -> None:
     height=st.one_of(st.floats(-0.5, 0.5), st.sampled_from([np.nan, -0.1])),
     arm=st.sampled_from(["right", "left"]),
 )
+@example(points=TRACKABLE_POINTS, height=-0.10, arm="right")  # must reach the checks below
 def test_fuzzed_paths_never_give_an_unsafe_command(
     points: list[tuple[float, float]], height: float, arm: str
 ) -> None:
@@ -488,6 +495,8 @@ def test_fuzzed_paths_never_give_an_unsafe_command(
             warnings.simplefilter("ignore", UserWarning)
             result = tracker.track(path, height, dt=0.05)
     except TableCleanError:
+        if points == TRACKABLE_POINTS:
+            raise
         return  # refused with the package's error: fine
     q = result.q
     assert np.isfinite(q).all()

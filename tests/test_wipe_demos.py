@@ -32,6 +32,8 @@ from tableclean.sim.wipe_teacher import TeacherConfig, demonstrate
 from tableclean.vision.virtual_camera import VIRTUAL_FRAME
 
 SEED = 11
+#: demo_seed(3, 7): SeedSequence((3, 7)), 63 bits; numpy's SeedSequence is the same on every machine
+DEMO_SEED_3_7 = 5540560351141022931
 #: Half the sponge's swath (3 cm) in virtual pixels, plus one pixel of rendering blur.
 SWATH_PX = 0.03 * VIRTUAL_FRAME.pixels_per_metre + 1.0
 
@@ -360,4 +362,4 @@ def test_settings_and_arguments_are_checked_where_they_enter(tmp_path: Path) -> 
         generate_wipe_dataset(tmp_path / "x.h5", 3, 0, workers=0)
     assert not (tmp_path / "x.h5").exists()
     seeds = {demo_seed(0, i) for i in range(100)} | {demo_seed(1, i) for i in range(100)}
-    assert len(seeds) == 200 and demo_seed(3, 7) == demo_seed(3, 7)
+    assert len(seeds) == 200 and demo_seed(3, 7) == DEMO_SEED_3_7  # the same seed on every machine
