@@ -7,6 +7,13 @@ planner on 20 KUKA sweeps (paper 2), a few seconds each on one CPU thread. A cha
 shipped models then leaves these tests as they were. Both are seeded, so every run trains
 the same weights. The checkpoints live in a temporary
 folder removed when the process exits.
+
+They are trained too briefly to plan well, and the tests using them assert nothing that
+needs them to: the GMM ends at a test MAE of 0.048 m, the mean path's (about the mean
+path), the Deep-DMP at a forcing NMSE of 1.0 and a marker 40 px off. What they test is the
+pipelines' mechanics (render, warp, plan, track, execute, measure, write); whether a planner
+learned is shown by ``test_train.py`` against baselines, and how the shipped ones plan by
+``test_shipped_models.py`` and the end-to-end tests.
 """
 
 from __future__ import annotations
