@@ -8,11 +8,12 @@ shipped models then leaves these tests as they were. Both are seeded, so every r
 the same weights. The checkpoints live in a temporary
 folder removed when the process exits.
 
-They are trained too briefly to plan well, and the tests using them assert nothing that
-needs them to: the GMM ends at a test MAE of 0.048 m, the mean path's (about the mean
-path), the Deep-DMP at a forcing NMSE of 1.0 and a marker 40 px off. What they test is the
-pipelines' mechanics (render, warp, plan, track, execute, measure, write); whether a planner
-learned is shown by ``test_train.py`` against baselines, and how the shipped ones plan by
+They are trained too briefly to plan well: the GMM ends at a test MAE of 0.048 m, the mean
+path's (it plans about the mean path, which still wipes some ink), the Deep-DMP at a forcing
+NMSE of 1.0 and a marker 40 px off (its DMPs still run from the start to the dustpan, which
+pushes a training-region trash in). The tests using them check the pipelines' mechanics
+(render, warp, plan, track, execute, measure, write); whether a planner learns is shown by
+``test_train.py`` against baselines, and how the shipped ones plan by
 ``test_shipped_models.py`` and the end-to-end tests.
 """
 
