@@ -91,6 +91,7 @@ import json
 import os
 import shutil
 from collections.abc import Callable, Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import TracebackType
@@ -464,11 +465,19 @@ def random_split(count: int, config: SplitConfig = SplitConfig()) -> DemoSplit:
 _READ_ERRORS = (OSError, RuntimeError, KeyError, ValueError, UnicodeError, TypeError)
 
 
-def _corrupt_error(path: Path, exc: BaseException) -> DatasetError:
-    return DatasetError(
-        f"{path}: the file is corrupt ({type(exc).__name__}: {str(exc)[:200]}); regenerate it with "
-        "`tableclean generate`, or copy it again."
-    )
+@contextmanager
+def _damage_reported(path: Path) -> Iterator[None]:
+    """Turn what h5py raises on damaged bytes (:data:`_READ_ERRORS`) into a DatasetError
+    saying ``path`` is corrupt; the package's own errors pass unchanged."""
+    try:
+        yield
+    except TableCleanError:
+        raise
+    except _READ_ERRORS as exc:
+        raise DatasetError(
+            f"{path}: the file is corrupt ({type(exc).__name__}: {str(exc)[:200]}); regenerate it "
+            "with `tableclean generate`, or copy it again."
+        ) from exc
 
 
 def _open_error(path: Path, exc: BaseException) -> DatasetError:
@@ -646,29 +655,21 @@ class DatasetWriter(Generic[DemoT]):
             handle = h5py.File(self.path, "r")
         except OSError as exc:
             raise _open_error(self.path, exc) from exc
-        with handle:
-            try:
-                return self._existing_count(handle)
-            except TableCleanError:
-                raise
-            except _READ_ERRORS as exc:
-                raise _corrupt_error(self.path, exc) from exc
-
-    def _existing_count(self, handle: h5py.File) -> int:
-        _check_header(self.path, handle, self.demo_type.kind)
-        stored = handle.attrs.get("settings_json")
-        stored_seed = int(handle.attrs.get("seed", -1))
-        if stored != self.settings_json or stored_seed != self.seed:
-            differ = _settings_differences(stored, self.settings_json)
-            if stored_seed != self.seed:
-                differ.insert(0, f"seed: stored {stored_seed}, given {self.seed}")
-            raise DatasetError(
-                f"{self.path}: holds a set made with other settings or seed ({'; '.join(differ)}; "
-                f"stored seed {stored_seed}); to resume, pass the same ones, or write to another path."
-            )
-        count = int(handle["data"].attrs["num_demos"])
-        if count and self.demo_type is SweepDemo:
-            self._task_parameter_dim = int(handle["data/demo_0/task_parameters"].shape[0])
+        with handle, _damage_reported(self.path):
+            _check_header(self.path, handle, self.demo_type.kind)
+            stored = handle.attrs.get("settings_json")
+            stored_seed = int(handle.attrs.get("seed", -1))
+            if stored != self.settings_json or stored_seed != self.seed:
+                differ = _settings_differences(stored, self.settings_json)
+                if stored_seed != self.seed:
+                    differ.insert(0, f"seed: stored {stored_seed}, given {self.seed}")
+                raise DatasetError(
+                    f"{self.path}: holds a set made with other settings or seed ({'; '.join(differ)}; "
+                    f"stored seed {stored_seed}); to resume, pass the same ones, or write to another path."
+                )
+            count = int(handle["data"].attrs["num_demos"])
+            if count and self.demo_type is SweepDemo:
+                self._task_parameter_dim = int(handle["data/demo_0/task_parameters"].shape[0])
         return count
 
     def __enter__(self) -> DatasetWriter[DemoT]:
@@ -826,11 +827,8 @@ def read_kind(path: str | os.PathLike[str]) -> str:
         handle = h5py.File(path, "r")
     except OSError as exc:
         raise _open_error(path, exc) from exc
-    try:
-        with handle:
-            kind = handle.attrs.get("kind")
-    except _READ_ERRORS as exc:
-        raise _corrupt_error(path, exc) from exc
+    with handle, _damage_reported(path):
+        kind = handle.attrs.get("kind")
     if kind not in _KINDS:
         raise DatasetError(f"{path}: expected kind 'wipe' or 'sweep', got {kind!r}; is it a tableclean set?")
     return str(kind)
@@ -863,12 +861,8 @@ class DemoDataset(Sequence[DemoT]):
             raise DatasetError(f"{self.path}: no such file; make one with `tableclean generate`.")
         self._handle: h5py.File | None = None
         self._pid = -1
-        try:
+        with _damage_reported(self.path):  # bytes HDF5 opens but cannot make sense of
             self._load(verify)
-        except TableCleanError:
-            raise
-        except _READ_ERRORS as exc:  # bytes HDF5 opens but cannot make sense of
-            raise _corrupt_error(self.path, exc) from exc
 
     def _load(self, verify: bool) -> None:
         demo_type = self.demo_type
@@ -967,10 +961,8 @@ class DemoDataset(Sequence[DemoT]):
             else DemoSplit(np.zeros(0, np.int64), np.zeros(0, np.int64))
         )
         train, test = ([_demo_name(int(i)) for i in part] for part in split)
-        try:
+        with _damage_reported(self.path):  # a demo checksum read back as undecodable text
             return _set_checksum(self.kind, self.settings_json, self.seed, self._checksums, train, test)
-        except UnicodeError as exc:  # a demo checksum read back as undecodable text
-            raise _corrupt_error(self.path, exc) from exc
 
     def require_demos(self, *names: SplitName) -> None:
         """Raise DatasetError naming the first of the splits ``names`` that holds no demo
@@ -1010,23 +1002,17 @@ class DemoDataset(Sequence[DemoT]):
         """
         if self.demo_type is not WipeDemo:
             raise LearningInputError(f"{self.path}: a {self.kind} set's demos have no task.")
-        try:
+        with _damage_reported(self.path):
             data = self._file()["data"]
             return [str(data[_demo_name(i)].attrs["task"]) for i in range(self._count)]
-        except _READ_ERRORS as exc:
-            raise _corrupt_error(self.path, exc) from exc
 
     def __getitem__(self, index: int) -> DemoT:  # type: ignore[override]
         if not -self._count <= index < self._count:
             raise IndexError(f"demo index {index} out of range for {self._count} demos")
         index %= self._count
         name = _demo_name(index)
-        try:
+        with _damage_reported(self.path):
             return _load_checked(self.path, self._file()[f"data/{name}"], name, self.demo_type)
-        except TableCleanError:
-            raise
-        except _READ_ERRORS as exc:
-            raise _corrupt_error(self.path, exc) from exc
 
     def __iter__(self) -> Iterator[DemoT]:
         for index in range(self._count):
