@@ -39,7 +39,8 @@ from pathlib import Path
 from typing import Any, NamedTuple
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
+from scipy import stats
 from tqdm import tqdm
 
 from tableclean.cleaning_pipeline import (
@@ -285,6 +286,62 @@ def run_experiment(
     )
 
 
+class PairedDifference(NamedTuple):
+    """Learned minus baseline final scores over the same scenes (lower scores are better).
+
+    Attributes:
+        scenes: scenes both planners cleaned.
+        mean: mean difference (marker [%], lentils [m]); <= 0 where the learned planner at
+            least matches the baseline on average.
+        ci95: (low, high) two-sided 95 % Student-t interval of the mean difference (NaN with
+            fewer than 2 scenes).
+        better, tied, worse: scenes where the learned planner scored lower, the same, higher.
+        wilcoxon_p: two-sided Wilcoxon signed-rank p-value of the differences (NaN with fewer
+            than 2 scenes or when every difference is 0).
+    """
+
+    scenes: int
+    mean: float
+    ci95: tuple[float, float]
+    better: int
+    tied: int
+    worse: int
+    wilcoxon_p: float
+
+
+def paired_difference(learned: ArrayLike, baseline: ArrayLike) -> PairedDifference:
+    """Compare two planners' scores scene by scene (:class:`PairedDifference`).
+
+    Args:
+        learned: (n,) the learned planner's final scores, one per scene.
+        baseline: (n,) the baseline's on the same scenes, in the same order.
+
+    Raises:
+        TrajectoryInputError: the arrays differ in length, are empty, or hold non-finite values.
+    """
+    a, b = np.asarray(learned, dtype=float), np.asarray(baseline, dtype=float)
+    if a.ndim != 1 or a.shape != b.shape or len(a) == 0:
+        raise TrajectoryInputError(
+            f"pair one score per scene: got learned {a.shape} and baseline {b.shape}; "
+            "give two (n,) arrays, n >= 1"
+        )
+    if not (np.isfinite(a).all() and np.isfinite(b).all()):
+        raise TrajectoryInputError(
+            "the paired scores must be finite; a scene without a score cannot be paired"
+        )
+    d = a - b
+    n = len(d)
+    ci, p = (math.nan, math.nan), math.nan
+    if n >= 2:
+        half = float(stats.t.ppf(0.975, n - 1) * d.std(ddof=1) / math.sqrt(n))
+        ci = (float(d.mean()) - half, float(d.mean()) + half)
+        if np.any(d != 0.0):
+            p = float(stats.wilcoxon(d).pvalue)
+    return PairedDifference(
+        n, float(d.mean()), ci, int((d < 0).sum()), int((d == 0).sum()), int((d > 0).sum()), p
+    )
+
+
 class Paper1Results(NamedTuple):
     """All experiments of one ``experiment paper1`` run.
 
@@ -337,6 +394,21 @@ class Paper1Results(NamedTuple):
                             },
                         }
                     )
+        return rows
+
+    def comparisons(self) -> list[dict[str, Any]]:
+        """Learned minus baseline final truth, paired by scene, per task and condition
+        (:func:`paired_difference`); empty without the baseline."""
+        rows = []
+        for task in self.config.tasks:
+            for condition in CONDITIONS:
+                learned = {e.scene_seed: e.final for e in self.select(task, "learned", condition)}
+                baseline = {e.scene_seed: e.final for e in self.select(task, "baseline", condition)}
+                seeds = [s for s in learned if s in baseline]
+                if not seeds:
+                    continue
+                pair = paired_difference([learned[s] for s in seeds], [baseline[s] for s in seeds])
+                rows.append({"task": task, "condition": condition, **pair._asdict()})
         return rows
 
 
@@ -575,6 +647,28 @@ def markdown_report(results: Paper1Results) -> str:
             f"{_format(task, row['truth_mean'], row['truth_std'])} | "
             f"{_format(task, row['segmented_mean'], row['segmented_std'])} | {paper} | {target} |"
         )
+    comparisons = results.comparisons()
+    if comparisons:
+        lines += [
+            "",
+            "Learned minus baseline, final truth paired over the same scenes (negative: the learned "
+            "planner left less; target: it at least matches the baseline, a mean difference <= 0):",
+            "",
+            "| task | condition | n | mean difference | 95 % interval | learned better / tied / worse "
+            "| Wilcoxon p | matches? |",
+            "|---|---|---|---|---|---|---|---|",
+        ]
+        for row in comparisons:
+            unit, scale = ("points", 1.0) if row["task"] == "marker" else ("cm", 100.0)
+            low, high = row["ci95"]
+            interval = "n/a" if not math.isfinite(low) else f"{low * scale:+.2f} to {high * scale:+.2f}"
+            p = "n/a" if not math.isfinite(row["wilcoxon_p"]) else f"{row['wilcoxon_p']:.3f}"
+            lines.append(
+                f"| {row['task']} | {row['condition']} | {row['scenes']} | "
+                f"{row['mean'] * scale:+.2f} {unit} | {interval} | "
+                f"{row['better']} / {row['tied']} / {row['worse']} | {p} | "
+                f"{'yes' if row['mean'] <= 0 else 'no'} |"
+            )
     lines += ["", "Final truth per table height (learned, plain):", ""]
     for row in results.statistics():
         if row["planner"] == "learned" and row["condition"] == "plain":
@@ -633,6 +727,14 @@ def write_paper1_outputs(results: Paper1Results, out: str | Path) -> list[Path]:
         "checkpoint": results.checkpoint,
         "calibration_error_px": {f"{h:g}": list(v) for h, v in results.calibrations.items()},
         "statistics": results.statistics(),
+        "comparisons": [
+            {
+                **row,
+                "ci95": [v if math.isfinite(v) else None for v in row["ci95"]],
+                "wilcoxon_p": row["wilcoxon_p"] if math.isfinite(row["wilcoxon_p"]) else None,
+            }
+            for row in results.comparisons()
+        ],
         "experiments": [e.summary() for e in results.experiments],
         "seconds": round(results.seconds, 1),
     }

@@ -8,11 +8,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from scipy import stats
 
 from tableclean.cleaning_experiment import (
     Paper1Config,
     lentil_distance_floor,
     markdown_report,
+    paired_difference,
     run_paper1,
     with_distractors,
     write_paper1_outputs,
@@ -67,6 +69,47 @@ def test_the_baseline_cleans_and_the_record_holds_its_scores(quick_run: tuple[di
     assert baseline["truth"][-1] < 10.0  # segment-then-script wipes the seen stain off
     stats = {(s["planner"], s["condition"]): s for s in record["statistics"]}
     assert math.isclose(stats[("baseline", "plain")]["truth_mean"], baseline["truth"][-1], abs_tol=1e-4)
+
+
+def test_the_record_pairs_learned_and_baseline_by_scene(quick_run: tuple[dict, Path]) -> None:
+    record, out = quick_run
+    final = {(e["planner"], e["condition"]): e["truth"][-1] for e in record["experiments"]}
+    rows = {row["condition"]: row for row in record["comparisons"]}
+    assert set(rows) == {"plain", "distractors"}
+    for condition, row in rows.items():
+        difference = final[("learned", condition)] - final[("baseline", condition)]
+        assert row["scenes"] == 1 and math.isclose(row["mean"], difference, abs_tol=2e-5)
+        assert row["better"] + row["tied"] + row["worse"] == 1
+        assert row["ci95"] == [None, None] and row["wilcoxon_p"] is None  # one scene: no spread
+    assert "| marker | plain | 1 |" in (out / "report.md").read_text()
+
+
+def test_paired_difference_matches_scipy() -> None:
+    rng = np.random.default_rng(4)
+    baseline = rng.uniform(0.02, 0.08, 15)
+    learned = baseline + rng.normal(0.005, 0.01, 15)
+    learned[3] = baseline[3]  # one tie
+    pair = paired_difference(learned, baseline)
+    reference = stats.ttest_rel(learned, baseline).confidence_interval(0.95)
+    np.testing.assert_allclose(pair.ci95, (reference.low, reference.high), rtol=1e-12)
+    assert pair.mean == pytest.approx(np.mean(learned - baseline))
+    assert pair.wilcoxon_p == pytest.approx(stats.wilcoxon(learned - baseline).pvalue)
+    assert (pair.better, pair.tied, pair.worse) == (
+        int((learned < baseline).sum()),
+        1,
+        int((learned > baseline).sum()),
+    )
+    same = paired_difference(baseline, baseline)
+    assert same.mean == 0.0 and same.tied == 15 and math.isnan(same.wilcoxon_p)
+
+
+def test_paired_difference_refuses_unpaired_scores() -> None:
+    with pytest.raises(TrajectoryInputError, match="one score per scene"):
+        paired_difference([0.1, 0.2], [0.1])
+    with pytest.raises(TrajectoryInputError, match="one score per scene"):
+        paired_difference([], [])
+    with pytest.raises(TrajectoryInputError, match="finite"):
+        paired_difference([0.1, math.nan], [0.1, 0.2])
 
 
 def test_runs_repeat_exactly_with_the_seed() -> None:
