@@ -45,6 +45,7 @@ from tqdm import tqdm
 
 from tableclean.cleaning_pipeline import (
     DEFAULT_GMM_CHECKPOINT,
+    TARGETS,
     CleanConfig,
     CleaningPipeline,
     CleaningRun,
@@ -55,6 +56,7 @@ from tableclean.cleaning_pipeline import (
     load_planner_of_kind,
     path_overlay,
     random_table_scene,
+    table_crop,
 )
 from tableclean.errors import SceneError, TrajectoryInputError, UnknownArmError
 from tableclean.learning.planner import Planner
@@ -85,8 +87,6 @@ CONDITIONS = ("plain", "distractors")
 #: Paper 1's results, section IV-B: the area left after 5 repetitions [%] and the lentils'
 #: distance to corner o [m], each mean +- std over its 15 experiments.
 PAPER1_RESULTS = {"marker": (20.0, 15.0), "lentils": (0.115, 0.05)}
-#: The issue's targets: marker area left under 10 %, lentils under 0.06 m, after 5 repetitions.
-TARGETS = {"marker": 10.0, "lentils": 0.06}
 #: Offset of the scene seeds from the experiment seed, so they differ from the data sets' seeds.
 SCENE_SEED_OFFSET = 50_000
 #: The teacher drawn beside the planner in Figs. 8 and 10: the shipped model's last round's, with
@@ -386,6 +386,7 @@ class Paper1Results(NamedTuple):
                             "experiments": len(chosen),
                             "truth_mean": float(np.nanmean(truth)),
                             "truth_std": float(np.nanstd(truth)),
+                            "truth_median": float(np.nanmedian(truth)),
                             "segmented_mean": float(np.nanmean(seg)) if np.isfinite(seg).any() else math.nan,
                             "segmented_std": float(np.nanstd(seg)) if np.isfinite(seg).any() else math.nan,
                             "per_height_truth_mean": {
@@ -485,13 +486,19 @@ def _ylabel(task: str) -> str:
 def plot_repetitions(results: Paper1Results, task: str, path: Path) -> Path:
     """Mean and standard deviation of the score per repetition, per table height (paper 1 Figs. 7, 9).
 
-    Left: the learned planner (ground truth solid, segmentation dashed); right: the baseline.
+    Left: the learned planner (ground truth solid with its standard deviation, segmentation
+    dashed); right: the baseline. The marker's axis is logarithmic (symmetric-log below
+    0.01 %), as the areas left fall from 100 % to hundredths of a percent.
     """
     plt = _pyplot()
+    from matplotlib.lines import Line2D
+
     planners = [p for p in PLANNERS if results.select(task, p)]
     fig, axes = plt.subplots(1, len(planners), figsize=(5.2 * len(planners), 3.8), sharey=True, squeeze=False)
     colours = plt.get_cmap("viridis")(np.linspace(0.1, 0.8, len(results.config.heights)))
+    unit = "%" if task == "marker" else "m"
     for ax, planner in zip(axes[0], planners, strict=True):
+        handles: list[Any] = []
         for colour, height in zip(colours, results.config.heights, strict=True):
             chosen = [e for e in results.select(task, planner) if e.height == height]
             if not chosen:
@@ -500,32 +507,37 @@ def plot_repetitions(results: Paper1Results, task: str, path: Path) -> Path:
             seg = np.array([e.segmented for e in chosen])
             r = np.arange(truth.shape[1])
             mean, std = np.nanmean(truth, axis=0), np.nanstd(truth, axis=0)
-            ax.errorbar(r, mean, std, color=colour, marker="o", capsize=3, label=f"h_t = {height:g} m")
+            # the bar below the mean stops at 0: a score cannot be negative
+            ax.errorbar(r, mean, (np.minimum(std, mean), std), color=colour, marker="o", capsize=3)
             ax.plot(r, np.nanmean(seg, axis=0), color=colour, ls="--", alpha=0.7)
+            handles.append(Line2D([], [], color=colour, marker="o", label=f"h_t = {height:g} m"))
+        handles += [
+            Line2D([], [], color="k", label="truth, mean +- std"),
+            Line2D([], [], color="k", ls="--", alpha=0.7, label="segmented, mean"),
+        ]
         if task == "lentils":
             floor = lentil_distance_floor(results.config.arm, results.select(task)[0].run.scene.corner_o)
             if floor > 0:
-                ax.axhline(floor, color="grey", ls=":", label=f"reach floor {floor:.3f} m")
-        ax.axhline(TARGETS[task], color="red", ls=":", lw=1, label=f"target {TARGETS[task]:g}")
-        ax.set_title(f"{planner} planner, {results.config.arm} arm")
-        ax.set_xlabel("repetition (dashed: segmentation)")
+                ax.axhline(floor, color="grey", ls=":")
+                handles.append(Line2D([], [], color="grey", ls=":", label=f"reach floor {floor:.3f} m"))
+        ax.axhline(TARGETS[task], color="red", ls=":", lw=1)
+        handles.append(Line2D([], [], color="red", ls=":", lw=1, label=f"target < {TARGETS[task]:g} {unit}"))
+        if task == "marker":
+            ax.set_yscale("symlog", linthresh=0.01)
+        else:
+            ax.set_ylim(bottom=0.0)
+        ax.set_title(f"{planner} planner, {results.config.arm} arm", fontsize=10)
+        ax.set_xlabel("repetition (0: before cleaning)")
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
+        ax.legend(handles=handles, fontsize=7)
     axes[0][0].set_ylabel(_ylabel(task))
-    fig.suptitle(f"paper 1 {'Fig. 7' if task == 'marker' else 'Fig. 9'}: {task}, mean +- std over scenes")
+    count = len(results.select(task, planners[0])) // max(len(results.config.heights), 1)
+    fig.suptitle(
+        f"paper 1 {'Fig. 7' if task == 'marker' else 'Fig. 9'}: {task}, mean over the {count} scenes "
+        "of each height"
+    )
     fig.tight_layout()
     return write_figure_atomic(fig, path, dpi=110)
-
-
-def _table_crop(image: ImageU8, scene: TableScene, margin_px: int = 12) -> ImageU8:
-    """A path overlay (2x virtual image) cut to the table rectangle, ``margin_px`` [virtual px] around."""
-    corners = np.array(
-        [[scene.table.x_range[0], scene.table.y_range[0]], [scene.table.x_range[1], scene.table.y_range[1]]]
-    )
-    (c0, r0), (c1, r1) = np.asarray(VIRTUAL_FRAME.table_to_pixels(corners), dtype=float)
-    r0, c0 = max(int(2 * (r0 - margin_px)), 0), max(int(2 * (c0 - margin_px)), 0)
-    r1, c1 = int(2 * (r1 + margin_px)), int(2 * (c1 + margin_px))
-    return np.ascontiguousarray(image[r0:r1, c0:c1])
 
 
 def _teacher_overlay(experiment: Experiment) -> ImageU8:
@@ -539,75 +551,119 @@ def _teacher_overlay(experiment: Experiment) -> ImageU8:
     pixels = np.asarray(VIRTUAL_FRAME.table_to_pixels(teacher), dtype=float) * 2
     points = np.round(pixels * 4).astype(np.int32).reshape(-1, 1, 2)
     cv2.polylines(image, [points], False, (240, 140, 20), 2, cv2.LINE_AA, shift=2)
-    return _table_crop(np.asarray(image, dtype=np.uint8), experiment.run.scene)
+    return table_crop(np.asarray(image, dtype=np.uint8), experiment.run.scene)
 
 
 def plot_top4(results: Paper1Results, task: str, path: Path) -> Path:
     """The 4 best learned experiments against the teacher's demonstration (paper 1 Figs. 8, 10).
 
-    Each panel: the first virtual image, the planned path (blue), the executed one (green)
-    and a demonstration of the same scene by the shipped model's teacher (orange,
-    :data:`OVERLAY_TEACHER`); below, the image after the last repetition.
+    Each column, one scene (learned planner, no distractors): its first virtual image; the
+    same with the planned path (blue), the executed one (green) and a demonstration of the
+    scene by the shipped model's teacher (orange, :data:`OVERLAY_TEACHER`); the last
+    repetition's image with its paths.
     """
     plt = _pyplot()
+    from matplotlib.lines import Line2D
+
     best = sorted(results.select(task), key=lambda e: e.final)[:4]
-    fig, axes = plt.subplots(2, len(best), figsize=(3.6 * len(best), 5.6), squeeze=False)
+    fig, axes = plt.subplots(3, len(best), figsize=(3.6 * len(best), 8.4), squeeze=False)
+    unit = " %" if task == "marker" else " m"
     for column, experiment in enumerate(best):
-        axes[0][column].imshow(_teacher_overlay(experiment))
-        unit = "%" if task == "marker" else " m"
+        first, last = experiment.run.repetitions[0], experiment.run.repetitions[-1]
+        view = np.repeat(np.repeat(first.virtual_image, 2, axis=0), 2, axis=1)
+        axes[0][column].imshow(table_crop(view, experiment.run.scene))
         axes[0][column].set_title(
-            f"h_t {experiment.height:g} m: {experiment.truth[0]:.3g} -> {experiment.final:.3g}{unit}",
+            f"h_t {experiment.height:g} m, truth {experiment.truth[0]:.3g} -> {experiment.final:.3g}{unit}"
+            f"\nbefore cleaning",
             fontsize=9,
         )
-        last = experiment.run.repetitions[-1]
-        axes[1][column].imshow(_table_crop(path_overlay(last), experiment.run.scene))
-        axes[1][column].set_title(f"repetition {last.number}", fontsize=9)
-        for ax in (axes[0][column], axes[1][column]):
-            ax.set_axis_off()
-    fig.suptitle(
-        f"paper 1 {'Fig. 8' if task == 'marker' else 'Fig. 10'}: best 4 {task} experiments; "
-        "blue planned, green executed, orange the shipped model's teacher"
+        axes[1][column].imshow(_teacher_overlay(experiment))
+        axes[1][column].set_title("repetition 1: paths and the teacher's", fontsize=9)
+        axes[2][column].imshow(table_crop(path_overlay(last), experiment.run.scene))
+        axes[2][column].set_title(f"repetition {last.number}: its view and paths", fontsize=9)
+        for row in axes:
+            row[column].set_axis_off()
+    fig.legend(
+        handles=[
+            Line2D([], [], color=(40 / 255, 90 / 255, 230 / 255), lw=2, label="planned"),
+            Line2D([], [], color=(40 / 255, 200 / 255, 60 / 255), lw=2, label="executed"),
+            Line2D([], [], color=(240 / 255, 140 / 255, 20 / 255), lw=2, label="teacher's demonstration"),
+        ],
+        loc="lower center",
+        ncol=3,
+        fontsize=9,
     )
-    fig.tight_layout()
+    fig.suptitle(
+        f"paper 1 {'Fig. 8' if task == 'marker' else 'Fig. 10'}: the learned planner's best 4 {task} "
+        f"experiments (no distractors; truth after {len(best[0].truth) - 1 if best else 0} repetitions)"
+    )
+    fig.tight_layout(rect=(0.0, 0.04, 1.0, 1.0))
     return write_figure_atomic(fig, path, dpi=110)
 
 
 def plot_distractors(results: Paper1Results, path: Path) -> Path:
-    """The distractor test (paper 1 Fig. 11): an example with distractors, and the final scores
-    with and without them, per task and planner."""
+    """The distractor test (paper 1 Fig. 11): an example with distractors, and the final true
+    scores with and without them, per task and planner (bars: means; dots: scenes)."""
     plt = _pyplot()
     tasks = [t for t in results.config.tasks if results.select(t, condition="distractors")]
     fig, axes = plt.subplots(1, 1 + len(tasks), figsize=(4.4 * (1 + len(tasks)), 3.8), squeeze=False)
     example = results.select(tasks[0], condition="distractors")[0]
-    axes[0][0].imshow(path_overlay(example.run.repetitions[0]))
-    axes[0][0].set_title("with distractors (eraser, red shirt)", fontsize=9)
+    view = path_overlay(example.run.repetitions[0])
+    axes[0][0].imshow(view)
+    for distractor, name in zip(example.run.scene.distractors, ("eraser", "red shirt"), strict=False):
+        column, row = 2 * np.asarray(VIRTUAL_FRAME.table_to_pixels([distractor.center]), dtype=float)[0]
+        if 0 <= row < view.shape[0] and 0 <= column < view.shape[1]:  # in the view
+            axes[0][0].annotate(
+                name,
+                (column, row),
+                xytext=(column, max(row - 70, 15)),
+                ha="center",
+                fontsize=8,
+                color="k",
+                arrowprops={"arrowstyle": "->", "color": "k"},
+                bbox={"boxstyle": "round", "fc": "w", "alpha": 0.8},
+            )
+    axes[0][0].set_title(
+        "the virtual view of a scene with distractors:\nan eraser on the table, a red shirt beside it",
+        fontsize=9,
+    )
     axes[0][0].set_axis_off()
+    rng = np.random.default_rng(0)  # the dots' horizontal jitter only
     for ax, task in zip(axes[0][1:], tasks, strict=True):
-        labels, means, stds = [], [], []
+        labels: list[str] = []
+        means: list[float] = []
         for planner in PLANNERS:
             for condition in CONDITIONS:
                 chosen = results.select(task, planner, condition)
                 if chosen:
                     finals = np.array([e.final for e in chosen])
+                    x = len(labels)
                     labels.append(f"{planner}\n{condition}")
                     means.append(float(np.nanmean(finals)))
-                    stds.append(float(np.nanstd(finals)))
-        ax.bar(
-            labels,
-            means,
-            yerr=stds,
-            capsize=4,
-            color=["tab:blue", "tab:cyan", "tab:grey", "silver"][: len(means)],
-        )
-        ax.set_ylabel(_ylabel(task) + " after the last repetition")
+                    jitter = rng.uniform(-0.22, 0.22, len(finals))
+                    ax.plot(x + jitter, finals, "o", ms=3, color="k", alpha=0.6, zorder=3)
+        ax.bar(labels, means, color=["tab:blue", "tab:cyan", "tab:grey", "silver"][: len(means)], zorder=2)
+        unit = "%" if task == "marker" else "m"
+        ax.axhline(TARGETS[task], color="red", ls=":", lw=1, label=f"target < {TARGETS[task]:g} {unit}")
+        if task == "marker":
+            ax.set_yscale("symlog", linthresh=0.01)
+        ax.set_ylabel(_ylabel(task) + ", truth")
+        ax.set_title(f"{task}: after the last repetition", fontsize=9)
         ax.tick_params(axis="x", labelsize=8)
         ax.grid(alpha=0.3, axis="y")
-    fig.suptitle("paper 1 Fig. 11: distractors")
+        ax.legend(fontsize=7)
+    fig.suptitle("paper 1 Fig. 11: distractors (bars: mean over the scenes; dots: each scene)")
     fig.tight_layout()
     return write_figure_atomic(fig, path, dpi=110)
 
 
 # --------------------------------------------------------------------------- report
+
+
+def _signed(value: float) -> str:
+    """``value`` to 2 decimals with its sign, 0.00 for what rounds to zero (no -0.00)."""
+    text = f"{value:+.2f}"
+    return "0.00" if text in ("+0.00", "-0.00") else text
 
 
 def _format(task: str, mean: float, std: float) -> str:
@@ -635,17 +691,25 @@ def markdown_report(results: Paper1Results) -> str:
         "Scores after the last repetition, mean +- std over the experiments. Truth: the simulator "
         "(marker ink-weighted); segmented: the paper's measurement from the virtual image.",
         "",
-        "| task | planner | condition | n | truth | segmented | paper 1 | target |",
-        "|---|---|---|---|---|---|---|---|",
+        "The target applies to the mean; 'meets' says whether the truth's and the segmented mean meet it.",
+        "",
+        "| task | planner | condition | n | truth | truth median | segmented | paper 1 | target "
+        "| meets (truth / segmented) |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for row in results.statistics():
         task = row["task"]
         paper = _format(task, *PAPER1_RESULTS[task])
         target = f"< {TARGETS[task]:g} %" if task == "marker" else f"< {TARGETS[task]:g} m"
+        median = f"{row['truth_median']:.2f} %" if task == "marker" else f"{row['truth_median']:.3f} m"
+        meets = " / ".join(
+            "n/a" if not math.isfinite(v) else ("yes" if v < TARGETS[task] else "no")
+            for v in (row["truth_mean"], row["segmented_mean"])
+        )
         lines.append(
             f"| {task} | {row['planner']} | {row['condition']} | {row['experiments']} | "
-            f"{_format(task, row['truth_mean'], row['truth_std'])} | "
-            f"{_format(task, row['segmented_mean'], row['segmented_std'])} | {paper} | {target} |"
+            f"{_format(task, row['truth_mean'], row['truth_std'])} | {median} | "
+            f"{_format(task, row['segmented_mean'], row['segmented_std'])} | {paper} | {target} | {meets} |"
         )
     comparisons = results.comparisons()
     if comparisons:
@@ -661,18 +725,21 @@ def markdown_report(results: Paper1Results) -> str:
         for row in comparisons:
             unit, scale = ("points", 1.0) if row["task"] == "marker" else ("cm", 100.0)
             low, high = row["ci95"]
-            interval = "n/a" if not math.isfinite(low) else f"{low * scale:+.2f} to {high * scale:+.2f}"
+            interval = (
+                "n/a" if not math.isfinite(low) else f"{_signed(low * scale)} to {_signed(high * scale)}"
+            )
             p = "n/a" if not math.isfinite(row["wilcoxon_p"]) else f"{row['wilcoxon_p']:.3f}"
             lines.append(
                 f"| {row['task']} | {row['condition']} | {row['scenes']} | "
-                f"{row['mean'] * scale:+.2f} {unit} | {interval} | "
+                f"{_signed(row['mean'] * scale)} {unit} | {interval} | "
                 f"{row['better']} / {row['tied']} / {row['worse']} | {p} | "
                 f"{'yes' if row['mean'] <= 0 else 'no'} |"
             )
     lines += ["", "Final truth per table height (learned, plain):", ""]
     for row in results.statistics():
         if row["planner"] == "learned" and row["condition"] == "plain":
-            per = ", ".join(f"{h} m: {v:.3g}" for h, v in row["per_height_truth_mean"].items())
+            unit = " %" if row["task"] == "marker" else " m"
+            per = ", ".join(f"{h} m: {v:.3g}{unit}" for h, v in row["per_height_truth_mean"].items())
             lines.append(f"- {row['task']}: {per}")
     if cfg.repeat_when_clean:
         lines += ["", "Repetitions that repeated an earlier path on a table that looked clean (plain):", ""]

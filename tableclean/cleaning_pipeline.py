@@ -123,6 +123,10 @@ from tableclean.vision.virtual_camera import VIRTUAL_FRAME
 FloatArray = NDArray[np.float64]
 ImageU8 = NDArray[np.uint8]
 
+#: The issue's targets after 5 repetitions: marker area left under 10 % (m1), lentils under
+#: 0.06 m from corner o (m2).
+TARGETS = {"marker": 10.0, "lentils": 0.06}
+
 #: The shipped planners: ``models/`` of the source tree, found from any working folder
 #: with the editable install of ``make``; a plain install has none, and the commands
 #: then ask for ``--checkpoint``.
@@ -836,7 +840,10 @@ def plot_metrics(run: CleaningRun, path: Path) -> Path:
         ax.set_ylabel("m2: lentils to corner [m]")
     for label, values in series.items():
         ax.plot(r, values, marker="o", label=label)
-    ax.set_xlabel("repetition")
+    unit = "%" if run.task == "marker" else "m"
+    ax.axhline(TARGETS[run.task], color="red", ls=":", lw=1, label=f"target < {TARGETS[run.task]:g} {unit}")
+    ax.set_ylim(bottom=0.0)
+    ax.set_xlabel("repetition (0: before cleaning)")
     ax.set_xticks(r)
     ax.grid(alpha=0.3)
     ax.legend()
@@ -845,17 +852,89 @@ def plot_metrics(run: CleaningRun, path: Path) -> Path:
     return write_figure_atomic(fig, path)
 
 
+def table_crop(image: ImageU8, scene: TableScene, scale: int = 2, margin_px: int = 12) -> ImageU8:
+    """A virtual image, scaled ``scale`` x (a :func:`path_overlay` is 2x), cut to the table
+    rectangle with ``margin_px`` virtual pixels around it."""
+    corners = np.array(
+        [[scene.table.x_range[0], scene.table.y_range[0]], [scene.table.x_range[1], scene.table.y_range[1]]]
+    )
+    pixels = np.asarray(VIRTUAL_FRAME.table_to_pixels(corners), dtype=float)
+    (c0, c1), (r0, r1) = np.sort(pixels[:, 0]), np.sort(pixels[:, 1])
+    r0, c0 = max(int(scale * (r0 - margin_px)), 0), max(int(scale * (c0 - margin_px)), 0)
+    r1, c1 = int(scale * (r1 + margin_px)), int(scale * (c1 + margin_px))
+    return np.ascontiguousarray(image[r0:r1, c0:c1])
+
+
+def _scores_around(run: CleaningRun, index: int) -> str:
+    """'before -> after' of repetition ``index`` (0-based), segmented and true, with units."""
+    reps = run.repetitions
+    rep = reps[index]
+    if run.task == "marker":
+        before = (100.0, 100.0) if index == 0 else (reps[index - 1].m1_segmented, reps[index - 1].m1_true)
+        return (
+            f"m1 segmented {before[0]:.1f} -> {rep.m1_segmented:.1f} %, "
+            f"truth {before[1]:.2f} -> {rep.m1_true:.2f} %"
+        )
+    if index == 0:
+        before = (run.initial_m2_segmented, run.initial_m2_true)
+    else:
+        before = (reps[index - 1].m2_segmented, reps[index - 1].m2_true)
+    return (
+        f"m2 segmented {before[0]:.3f} -> {rep.m2_segmented:.3f} m, "
+        f"truth {before[1]:.3f} -> {rep.m2_true:.3f} m"
+    )
+
+
+def plot_repetition(run: CleaningRun, index: int, path: Path) -> Path:
+    """Write repetition ``index`` (0-based) as a PNG: the virtual image it planned on, cut to
+    the table, alone and with the planned (blue) and executed (green) paths, titled with the
+    scores before and after it."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib import pyplot as plt
+    from matplotlib.lines import Line2D
+
+    rep = run.repetitions[index]
+    seen = table_crop(np.repeat(np.repeat(rep.virtual_image, 2, axis=0), 2, axis=1), run.scene)
+    paths = table_crop(path_overlay(rep), run.scene)
+    fig, axes = plt.subplots(1, 2, figsize=(8.4, 4.2), dpi=110)
+    axes[0].imshow(seen)
+    axes[0].set_title("the view it planned on (virtual camera)", fontsize=9)
+    axes[1].imshow(paths)
+    axes[1].set_title("planned and executed sponge paths", fontsize=9)
+    for ax in axes:
+        ax.set_axis_off()
+    axes[1].legend(
+        handles=[
+            Line2D([], [], color=(40 / 255, 90 / 255, 230 / 255), lw=2, label="planned"),
+            Line2D([], [], color=(40 / 255, 200 / 255, 60 / 255), lw=2, label="executed"),
+        ],
+        loc="lower right",
+        fontsize=8,
+    )
+    how = "an earlier path again (the table looked clean)" if rep.repeated else "planned on this view"
+    fig.suptitle(
+        f"{run.task}, {run.scene.arm} arm, h_t = {run.scene.table.height:g} m, repetition {rep.number}: "
+        f"{how}\n{_scores_around(run, index)}",
+        fontsize=9,
+    )
+    fig.tight_layout()
+    return write_figure_atomic(fig, path)
+
+
 def write_outputs(run: CleaningRun, out: str | Path) -> list[Path]:
-    """Write a run's figures into ``out``: ``rep_<r>.png`` (virtual image with paths) and ``metrics.png``.
+    """Write a run's figures into ``out``: ``rep_<r>.png`` (:func:`plot_repetition`) and
+    ``metrics.png`` (:func:`plot_metrics`).
 
     Returns:
         The files written.
     """
-    from tableclean.vision.calibration_figure import save_png
-
     folder = Path(out)
     folder.mkdir(parents=True, exist_ok=True)
-    written = [save_png(folder / f"rep_{rep.number}.png", path_overlay(rep)) for rep in run.repetitions]
+    written = [
+        plot_repetition(run, k, folder / f"rep_{rep.number}.png") for k, rep in enumerate(run.repetitions)
+    ]
     written.append(plot_metrics(run, folder / "metrics.png"))
     return written
 

@@ -99,11 +99,19 @@ def _printer(task: str) -> Any:
 
 
 def _score(run: CleaningRun) -> tuple[str, str, str]:
-    """(metric, before, after) of a cleaning run, ground truth."""
+    """(metric, before, after) of a cleaning run: the ground truth, the segmentation's in brackets."""
     last = run.repetitions[-1]
     if run.task == "marker":
-        return "m1 marker area left (ink-weighted)", "100 %", f"{last.m1_true:.1f} %"
-    return "m2 lentils to corner o", f"{run.initial_m2_true:.3f} m", f"{last.m2_true:.3f} m"
+        return (
+            "m1 marker area left, truth ink-weighted (segmented)",
+            "100 % (100 %)",
+            f"{last.m1_true:.1f} % ({last.m1_segmented:.1f} %)",
+        )
+    return (
+        "m2 lentils to corner o, truth (segmented)",
+        f"{run.initial_m2_true:.3f} m ({run.initial_m2_segmented:.3f} m)",
+        f"{last.m2_true:.3f} m ({last.m2_segmented:.3f} m)",
+    )
 
 
 def results_table(results: DemoResults) -> str:

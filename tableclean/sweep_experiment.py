@@ -799,8 +799,7 @@ def _regions(ax: Any) -> None:
     )
     ax.set_xlabel("y [m]")
     ax.set_ylabel("x [m]")
-    ax.set_aspect("equal")
-    ax.invert_xaxis()
+    ax.set_aspect("equal")  # y to the right, x up: as the sweep camera's images show the table
     ax.grid(alpha=0.3)
 
 
@@ -817,7 +816,7 @@ def write_figures(result: ExperimentResult, out: Path) -> list[Path]:
     markers = {"training": "o", "extrapolation": "s", "unseen_object": "*"}
     shown = [c for c in markers if c in cfg.conditions]
     if shown:  # Figs. 9-10: start positions by success
-        fig, axes = plt.subplots(1, 2, figsize=(12, 4.6), dpi=110, sharey=True)
+        fig, axes = plt.subplots(1, 2, figsize=(12, 4.4), dpi=110, sharey=True)
         for ax, method in zip(axes, METHODS, strict=True):
             _regions(ax)
             for condition in shown:
@@ -839,27 +838,32 @@ def write_figures(result: ExperimentResult, out: Path) -> list[Path]:
             pan = _pan_outline(np.asarray(reference.dustpan.position), reference)
             ax.plot(pan[:, 1], pan[:, 0], color="0.2", label="dustpan")
             ax.set_title(f"{method}: trash start positions")
-            ax.legend(fontsize=7, loc="lower left")
+            ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.18), ncol=3)
         fig.tight_layout()
         paths.append(write_figure_atomic(fig, out / "fig_start_positions.png"))
     goals = [c for c in ("goal_change", "goal_change_far") if c in cfg.conditions]
     if goals:  # Fig. 11
-        fig, axes = plt.subplots(1, len(goals), figsize=(6.5 * len(goals), 6.5), dpi=110, squeeze=False)
+        fig, axes = plt.subplots(1, len(goals), figsize=(6.5 * len(goals), 5.4), dpi=110, squeeze=False)
         colours = plt.get_cmap("tab10")
         for ax, condition in zip(axes[0], goals, strict=True):
             _regions(ax)
             n_pans = len(GOAL_DUSTPANS if condition == "goal_change" else FAR_GOAL_DUSTPANS)
-            for k, r in enumerate(result.trials(condition, "ddmp")[:n_pans]):
+            trials = result.trials(condition, "ddmp")
+            for k, r in enumerate(trials[:n_pans]):
                 rgba = colours(k)
                 pan = _pan_outline(r.dustpan, reference)
                 ax.plot(pan[:, 1], pan[:, 0], color=rgba, lw=1)
                 verdict = "in" if r.success else "miss"
-                label = f"pan {np.round(r.dustpan, 3).tolist()}: {verdict}"
+                label = f"pan at (x, y) = ({r.dustpan[0]:.2f}, {r.dustpan[1]:.2f}) m: {verdict}"
                 ax.plot(r.executed[:, 1], r.executed[:, 0], color=rgba, lw=1.5, label=label)
                 ax.plot(r.trash_path[:, 1], r.trash_path[:, 0], color=rgba, ls="--", lw=1)
                 ax.plot(r.start[1], r.start[0], "o", color=rgba)
-            ax.set_title(f"{condition} (ddmp): brush paths (solid), trash paths (dashed)", fontsize=9)
-            ax.legend(fontsize=7, loc="lower left")
+            ax.set_title(
+                f"{condition} (ddmp), the first {min(n_pans, len(trials))} of {len(trials)} trials, one per "
+                "pan:\nbrush paths (solid), trash paths (dashed)",
+                fontsize=9,
+            )
+            ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=2)
         fig.tight_layout()
         paths.append(write_figure_atomic(fig, out / "fig_goal_change.png"))
     taus = [c for c in ("tau_0.5", "training", "tau_2") if c in cfg.conditions]
@@ -877,7 +881,13 @@ def write_figures(result: ExperimentResult, out: Path) -> list[Path]:
         for ax, label in zip(axes, ("x [m]", "y [m]", "yaw [rad]"), strict=True):
             ax.set_ylabel(label)
             ax.grid(alpha=0.3)
-        axes[0].legend(fontsize=8)
+        from matplotlib.lines import Line2D
+
+        axes[0].legend(
+            handles=[*axes[0].get_legend_handles_labels()[0], Line2D([], [], color="k", ls="--", lw=1)],
+            labels=[*axes[0].get_legend_handles_labels()[1], "executed (dashed, on the plan)"],
+            fontsize=8,
+        )
         axes[0].set_title("temporal scaling (ddmp, trial 0): planned (solid) and executed (dashed)")
         axes[-1].set_xlabel("t [s]")
         fig.tight_layout()
@@ -890,20 +900,24 @@ def write_figures(result: ExperimentResult, out: Path) -> list[Path]:
         for k, (t, image, px) in enumerate(frames):
             ax = fig.add_subplot(2, len(frames), k + 1)
             ax.imshow(image)
-            ax.plot(px[0], px[1], "o", color="red", ms=5)
+            ax.plot(px[0], px[1], "o", color="cyan", mec="k", ms=6)
             ax.set_title(f"t = {t:.1f} s", fontsize=9)
             ax.axis("off")
         ax = fig.add_subplot(2, 1, 2)
         _regions(ax)
         ax.plot(r.planned[:, 1], r.planned[:, 0], color="tab:blue", label="planned brush")
         ax.plot(r.executed[:, 1], r.executed[:, 0], color="tab:green", ls="--", label="executed brush")
-        ax.plot(r.trash_path[:, 1], r.trash_path[:, 0], color="tab:red", label="trash")
+        ax.plot(
+            r.trash_path[:, 1], r.trash_path[:, 0], color="tab:purple", label="trash: hand drag, then brush"
+        )
+        ax.plot(r.trash_path[0, 1], r.trash_path[0, 0], "o", color="tab:purple", label="trash start")
+        ax.plot(r.trash_path[-1, 1], r.trash_path[-1, 0], "X", color="tab:purple", label="trash end")
         pan = _pan_outline(r.dustpan, reference)
         ax.plot(pan[:, 1], pan[:, 0], color="0.2", label="dustpan")
-        ax.legend(fontsize=7, loc="lower left")
+        ax.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.02, 0.5))
         fig.suptitle(
             f"{drags[0]} (ddmp, trial 0, closed loop): images at replanning with the soft-argmax "
-            f"(red); {'success' if r.success else 'miss'}"
+            f"(cyan); {'success' if r.success else 'miss'}"
         )
         fig.tight_layout()
         paths.append(write_figure_atomic(fig, out / "fig_disturbance.png"))
@@ -914,14 +928,18 @@ def write_figures(result: ExperimentResult, out: Path) -> list[Path]:
         rates = np.array([s.rate for s in stats])
         err = np.array([[s.rate - s.interval[0], s.interval[1] - s.rate] for s in stats]).T
         ax.bar(x + (k - 0.5) * 0.38, 100 * rates, 0.38, yerr=100 * err, capsize=3, label=method)
-    for i, c in enumerate(cfg.conditions):
-        if c in TARGETS:
-            ax.plot([i - 0.4, i + 0.4], [100 * TARGETS[c]] * 2, color="k", lw=1.5)
+    targets = [i for i, c in enumerate(cfg.conditions) if c in TARGETS]
+    for n, i in enumerate(targets):
+        target = 100 * TARGETS[cfg.conditions[i]]
+        target_label = "target" if n == 0 else None
+        ax.plot(
+            [i - 0.45, i + 0.45], [target] * 2, color="tab:red", ls="--", lw=1.5, label=target_label, zorder=3
+        )
     ax.set_xticks(x, cfg.conditions, rotation=20, fontsize=8)
     ax.set_ylabel("success [%]")
-    ax.set_title("success rates with 95 % Wilson intervals; black lines: the issue's targets")
+    ax.set_title("success rates with 95 % Wilson intervals; red dashes: the targets")
     ax.set_ylim(0, 105)
-    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.2), ncol=2)
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.2), ncol=3)
     ax.grid(axis="y", alpha=0.3)
     fig.tight_layout()
     paths.append(write_figure_atomic(fig, out / "fig_success_rates.png"))

@@ -370,9 +370,14 @@ def plot_sweep(outcome: SweepOutcome, path: Path) -> Path:
     t_plan = np.linspace(0.0, outcome.duration, len(outcome.planned))
     # the executed poses run at the plan's period: the sweep, then the lift off its end
     t_exec = np.arange(len(outcome.executed)) * (outcome.duration / (len(outcome.planned) - 1))
+    spans = (0.02, 0.02, 0.2)  # the least range shown [m, m, rad]: a still axis stays flat
     for ax, k, label in zip(axes, range(3), ("x [m]", "y [m]", "yaw [rad]"), strict=True):
         ax.plot(t_plan, outcome.planned[:, k], color="tab:blue", label="planned")
         ax.plot(t_exec, outcome.executed[:, k], color="tab:green", linestyle="--", label="executed")
+        low, high = ax.get_ylim()
+        if high - low < spans[k]:
+            middle = (low + high) / 2
+            ax.set_ylim(middle - spans[k] / 2, middle + spans[k] / 2)
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
     axes[0].legend()
@@ -385,14 +390,44 @@ def plot_sweep(outcome: SweepOutcome, path: Path) -> Path:
     return write_figure_atomic(fig, path)
 
 
-def write_sweep_outputs(outcome: SweepOutcome, out: str | Path) -> list[Path]:
-    """Write ``sweep.png`` (image with the paths) and ``sweep_motion.png`` into ``out``."""
-    from tableclean.vision.calibration_figure import save_png
+def plot_sweep_image(outcome: SweepOutcome, path: Path) -> Path:
+    """Write the network image with the planned and executed brush paths and the trash's path,
+    with a legend and the outcome, as a PNG."""
+    import matplotlib
 
+    matplotlib.use("Agg")
+    from matplotlib import pyplot as plt
+    from matplotlib.lines import Line2D
+
+    fig, ax = plt.subplots(figsize=(5.6, 5.9), dpi=110)
+    ax.imshow(sweep_overlay(outcome))
+    ax.set_axis_off()
+    ax.legend(
+        handles=[
+            Line2D([], [], color=(40 / 255, 90 / 255, 230 / 255), lw=2, label="brush, planned"),
+            Line2D([], [], color=(40 / 255, 200 / 255, 60 / 255), lw=2, label="brush, executed"),
+            Line2D([], [], color=(220 / 255, 40 / 255, 40 / 255), lw=2, label="trash"),
+        ],
+        loc="lower left",
+        fontsize=8,
+    )
+    verdict = "in the dustpan" if outcome.success else "missed the dustpan"
+    ax.set_title(
+        f"sweep, tau x{outcome.tau:g}: the trash {verdict}, {outcome.final_distance * 100:.1f} cm from "
+        "its centre\n(the camera image the Deep-DMP planned on)",
+        fontsize=9,
+    )
+    fig.tight_layout()
+    return write_figure_atomic(fig, path)
+
+
+def write_sweep_outputs(outcome: SweepOutcome, out: str | Path) -> list[Path]:
+    """Write ``sweep.png`` (:func:`plot_sweep_image`) and ``sweep_motion.png`` (:func:`plot_sweep`)
+    into ``out``."""
     folder = Path(out)
     folder.mkdir(parents=True, exist_ok=True)
     return [
-        save_png(folder / "sweep.png", sweep_overlay(outcome)),
+        plot_sweep_image(outcome, folder / "sweep.png"),
         plot_sweep(outcome, folder / "sweep_motion.png"),
     ]
 

@@ -50,6 +50,14 @@ def test_quick_run_writes_the_report_figures_and_json(quick_run: tuple[dict, Pat
         assert e["table_height_m"] == -0.10
     report = (out / "report.md").read_text()
     assert "| marker | learned | plain | 1 |" in report and "20.0 +- 15.0 %" in report
+    for row in record["statistics"]:  # each row says whether its truth and segmented means meet < 10 %
+        line = next(
+            x
+            for x in report.splitlines()
+            if x.startswith(f"| marker | {row['planner']} | {row['condition']} |")
+        )
+        meets = " / ".join("yes" if row[k] < 10.0 else "no" for k in ("truth_mean", "segmented_mean"))
+        assert line.endswith(f"| {meets} |") and f"| {row['truth_median']:.2f} % |" in line
     assert (
         record["config"]["repeat_when_clean"] is True
         and "wiped again along the paths planned so far" in report
