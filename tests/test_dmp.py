@@ -39,6 +39,36 @@ def test_fitting_a_cosine_reproduces_it() -> None:
     np.testing.assert_allclose(path.s[[0, -1]], [1.0, 0.01])
 
 
+def test_rollout_solves_eqs_1_2_as_an_accurate_ode_solver_does() -> None:
+    """The first-order-hold rollout against scipy's DOP853 at tight tolerances on eqs. 1-2
+    with the continuous F(s); the rollout's only error is the hold's O(dt^2)."""
+    from scipy.integrate import solve_ivp
+
+    t, x = smooth_stroke()
+    dmp = Dmp().fit(t, x)
+    goal, x0 = x[-1] + np.array([0.05, -0.03, 0.02]), x[0]
+    path = dmp.rollout(goal=goal)
+    cfg = dmp.config
+    k, d, alpha = cfg.stiffness, cfg.damping, cfg.alpha_s
+
+    def dynamics(time: float, state: np.ndarray) -> np.ndarray:
+        position, velocity = state[:3], state[3:]
+        clock_value = np.exp(-alpha * time / TAU)
+        forcing = dmp.forcing_term(np.array([clock_value]))[0]
+        accel = (
+            k * (goal - position) - d * velocity - k * (goal - x0) * clock_value + clock_value * k * forcing
+        )
+        return np.concatenate([velocity, accel]) / TAU
+
+    reference = solve_ivp(
+        dynamics, (0.0, TAU), np.concatenate([x0, np.zeros(3)]), "DOP853", t_eval=t, rtol=1e-11, atol=1e-13
+    )
+    assert reference.success
+    error = np.abs(path.x - reference.y[:3].T).max()
+    assert error < 1e-5  # measured 2.1e-6 m (dt = 4.2 ms), on a 0.35 m movement
+    np.testing.assert_allclose(path.v, reference.y[3:].T, rtol=0, atol=2e-4)  # measured 3.4e-5 of 0.62
+
+
 def test_a_new_goal_is_reached() -> None:
     t, x = smooth_stroke()
     dmp = Dmp().fit(t, x)
@@ -54,9 +84,10 @@ def test_doubling_tau_doubles_the_duration_on_the_same_path() -> None:
     dmp = Dmp().fit(t, x)
     fast, slow = dmp.rollout(), dmp.rollout(tau=2 * TAU)
     assert slow.t[-1] == pytest.approx(2 * fast.t[-1])
-    np.testing.assert_allclose(slow.x, fast.x, atol=1e-3)
+    # exactly: the integration steps with the phase, so the path's samples are the same
+    np.testing.assert_allclose(slow.x, fast.x, rtol=0, atol=1e-12)
     # the same path at half the speed: v = tau dx/dt is unchanged, dx/dt halves
-    np.testing.assert_allclose(slow.v, fast.v, atol=1e-3)
+    np.testing.assert_allclose(slow.v, fast.v, rtol=0, atol=1e-12)
 
 
 def test_a_new_start_is_left_and_the_goal_still_reached() -> None:

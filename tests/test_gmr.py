@@ -43,15 +43,15 @@ def test_gmr_matches_reference_library(seed: int) -> None:
     ref_mean, ref_cov = reference(means, covs, priors, times[:, None])
 
     ours = gaussian_mixture_regression_numpy(means, covs, times, priors)
-    np.testing.assert_allclose(ours.means, ref_mean, rtol=0, atol=1e-6)
-    np.testing.assert_allclose(ours.covariances, ref_cov, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(ours.means, ref_mean, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(ours.covariances, ref_cov, rtol=0, atol=1e-10)
 
     chol = torch.linalg.cholesky(torch.as_tensor(covs))[None]
     batched = gaussian_mixture_regression(
         torch.as_tensor(means)[None], chol, torch.as_tensor(times), torch.as_tensor(priors)
     )
-    np.testing.assert_allclose(batched.means[0].numpy(), ref_mean, rtol=0, atol=1e-6)
-    np.testing.assert_allclose(batched.covariances[0].numpy(), ref_cov, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(batched.means[0].numpy(), ref_mean, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(batched.covariances[0].numpy(), ref_cov, rtol=0, atol=1e-10)
 
 
 def test_uniform_priors_are_the_default_and_match_reference() -> None:
@@ -60,8 +60,8 @@ def test_uniform_priors_are_the_default_and_match_reference() -> None:
     times = np.linspace(-1.0, 1.0, 5)
     ref_mean, ref_cov = reference(means, covs, uniform, times[:, None])
     ours = gaussian_mixture_regression_numpy(means, covs, times)
-    np.testing.assert_allclose(ours.means, ref_mean, atol=1e-6)
-    np.testing.assert_allclose(ours.covariances, ref_cov, atol=1e-6)
+    np.testing.assert_allclose(ours.means, ref_mean, atol=1e-10)
+    np.testing.assert_allclose(ours.covariances, ref_cov, atol=1e-10)
 
 
 def test_several_inputs_per_gmm_match_reference_library() -> None:
@@ -70,8 +70,8 @@ def test_several_inputs_per_gmm_match_reference_library() -> None:
     x = rng.normal(size=(6, 2))
     ref_mean, ref_cov = reference(means, covs, priors, x)
     ours = gaussian_mixture_regression_numpy(means, covs, x, priors)
-    np.testing.assert_allclose(ours.means, ref_mean, atol=1e-6)
-    np.testing.assert_allclose(ours.covariances, ref_cov, atol=1e-6)
+    np.testing.assert_allclose(ours.means, ref_mean, atol=1e-10)
+    np.testing.assert_allclose(ours.covariances, ref_cov, atol=1e-10)
     chol = torch.linalg.cholesky(torch.as_tensor(covs))
     batched = gaussian_mixture_regression(
         torch.as_tensor(means)[None].repeat(2, 1, 1),
@@ -79,9 +79,9 @@ def test_several_inputs_per_gmm_match_reference_library() -> None:
         torch.as_tensor(np.stack([x, x[::-1]])),
         torch.as_tensor(priors),
     )
-    np.testing.assert_allclose(batched.means[0].numpy(), ref_mean, atol=1e-6)
-    np.testing.assert_allclose(batched.means[1].numpy(), ref_mean[::-1], atol=1e-6)
-    np.testing.assert_allclose(batched.covariances[1].numpy(), ref_cov[::-1], atol=1e-6)
+    np.testing.assert_allclose(batched.means[0].numpy(), ref_mean, atol=1e-10)
+    np.testing.assert_allclose(batched.means[1].numpy(), ref_mean[::-1], atol=1e-10)
+    np.testing.assert_allclose(batched.covariances[1].numpy(), ref_cov[::-1], atol=1e-10)
 
 
 def test_batch_members_are_independent() -> None:

@@ -38,7 +38,11 @@ def _full_q(values: np.ndarray, eye: str) -> np.ndarray:
 
 
 def _angle(Ra: np.ndarray, Rb: np.ndarray) -> float:
-    return float(np.arccos(np.clip((np.trace(Ra.T @ Rb) - 1.0) / 2.0, -1.0, 1.0)))
+    """The angle of Ra^T Rb [rad], from its skew part and trace (accurate near 0, where the
+    arccos of the trace alone resolves only ~3e-8 rad)."""
+    R = Ra.T @ Rb
+    sine = np.linalg.norm([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]]) / 2.0
+    return float(np.arctan2(sine, (np.trace(R) - 1.0) / 2.0))
 
 
 @pytest.mark.parametrize("eye", ["right", "left"])
@@ -53,8 +57,8 @@ def test_eye_links_anchored_on_urdf_head_match_ikin(eye: str) -> None:
         T_anchor = ik.frame_before_link(q_ikin, 5, "v1", eye) @ ik.dh(0.0, 0.0, 0.0, q_ikin[5])
         T_anchor[:3, 3] = full.frame_pose(q, "head")[:3, 3]
         T_ref = ik.eye_from_anchor(T_anchor, q_ikin[6:], eye, ik.V2_NECK[2])
-        assert np.linalg.norm(T_camera[:3, 3] - T_ref[:3, 3]) < 1e-3
-        assert _angle(T_camera[:3, :3], T_ref[:3, :3]) < 1e-3
+        assert np.linalg.norm(T_camera[:3, 3] - T_ref[:3, 3]) < 1e-9  # the same chain: round-off
+        assert _angle(T_camera[:3, :3], T_ref[:3, :3]) < 1e-9
 
 
 @pytest.mark.parametrize("eye", ["right", "left"])

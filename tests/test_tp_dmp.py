@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from gmr import GMM
 
 from tableclean.errors import LearningInputError, NotFittedError
 from tableclean.learning import TpDmp, TpDmpConfig
@@ -67,6 +68,19 @@ def test_forcing_terms_come_from_gmr_on_clock_and_task() -> None:
     forcing = model.forcing(TASK_PARAMS[1], s)
     assert forcing.shape == (N, 2) and np.isfinite(forcing).all()
     assert not np.allclose(forcing, model.forcing(TASK_PARAMS[2], s), atol=1e-3)
+    # the same conditional mean from the gmr library, on the mixture mapped back to data units
+    mixture = model.mixture_
+    assert mixture is not None and mixture.means_ is not None and mixture.covariances_ is not None
+    scale, offset = model._scale, model._offset
+    reference = GMM(
+        len(mixture.priors_),
+        priors=mixture.priors_,
+        means=mixture.means_ * scale + offset,
+        covariances=mixture.covariances_ * np.outer(scale, scale),
+    )
+    inputs = np.column_stack([s, np.broadcast_to(TASK_PARAMS[1], (N, len(TASK_PARAMS[1])))])
+    expected = reference.predict(np.arange(inputs.shape[1]), inputs)
+    np.testing.assert_allclose(forcing, expected, rtol=1e-9, atol=1e-9 * np.abs(expected).max())
 
 
 def test_bad_input_raises_the_package_error() -> None:
