@@ -37,6 +37,20 @@ def test_em_recovers_the_means_of_a_known_mixture_to_1_cm(seed: int) -> None:
     np.testing.assert_allclose(gmm.priors_, 0.2, atol=0.01)
 
 
+@pytest.mark.parametrize("seed", [0, 1])
+def test_em_fits_at_least_as_well_as_the_gmr_library_and_stops_at_a_fixed_point(seed: int) -> None:
+    data = sample_mixture(seed) + np.random.default_rng(seed + 10).normal(0.0, 0.02, (2000, 3))  # overlapping
+    ours = GaussianMixture(5, random_state=seed).fit(data)
+    assert ours.priors_ is not None and ours.means_ is not None and ours.covariances_ is not None
+    theirs = GMM(5, random_state=seed).from_samples(data)
+    log_theirs = float(np.mean(np.log(theirs.to_probability_density(data))))
+    assert ours.score(data) >= log_theirs - 1e-3  # mean log-likelihood per sample
+    # EM's fixed point: one more M-step on the fit's own responsibilities gives back its priors and means
+    r = np.exp(ours.log_responsibilities(data))
+    np.testing.assert_allclose(r.mean(0), ours.priors_, atol=1e-8)  # measured 4e-11
+    np.testing.assert_allclose((r.T @ data) / r.sum(0)[:, None], ours.means_, atol=1e-8)
+
+
 def test_fit_returns_self_and_is_reproducible_with_a_seed() -> None:
     data = sample_mixture(3)
     first = GaussianMixture(5, random_state=7)
