@@ -47,6 +47,15 @@ def test_h_from_kinematics_agrees_with_opencv_find_homography(left: ICubArmModel
         inputs = vc.homography_inputs(q)
         ref, _ = cv2.findHomography(inputs.robot_pixels, inputs.virtual_pixels, 0)
         np.testing.assert_allclose(inputs.H_virtual_robotcam, normalized(ref), atol=1e-6)
+        # and the plane-induced homography in closed form from the camera pose (R, t): a table
+        # point (x, y, h) images at K R^T ((x, y, h) - t) = K [r1 r2 R^T (h e3 - t)] (x, y, 1)
+        T = left.camera_pose(q)
+        R, t = T[:3, :3], T[:3, 3]
+        table_to_image = PinholeCamera().K @ np.column_stack(
+            [R.T[:, 0], R.T[:, 1], R.T @ ([0, 0, height] - t)]
+        )
+        closed_form = normalized(VIRTUAL_FRAME.H_virtual_table @ np.linalg.inv(table_to_image))
+        np.testing.assert_allclose(normalized(vc.H_virtual_robotcam(q)), closed_form, rtol=1e-10, atol=1e-12)
 
 
 @pytest.mark.parametrize("arm", ["right", "left"])
