@@ -728,7 +728,8 @@ def markdown_report(results: Paper1Results) -> str:
             interval = (
                 "n/a" if not math.isfinite(low) else f"{_signed(low * scale)} to {_signed(high * scale)}"
             )
-            p = "n/a" if not math.isfinite(row["wilcoxon_p"]) else f"{row['wilcoxon_p']:.3f}"
+            p_value = row["wilcoxon_p"]
+            p = "n/a" if not math.isfinite(p_value) else "< 0.001" if p_value < 1e-3 else f"{p_value:.3f}"
             lines.append(
                 f"| {row['task']} | {row['condition']} | {row['scenes']} | "
                 f"{_signed(row['mean'] * scale)} {unit} | {interval} | "

@@ -886,7 +886,7 @@ def _scores_around(run: CleaningRun, index: int) -> str:
 
 
 def plot_repetition(run: CleaningRun, index: int, path: Path) -> Path:
-    """Write repetition ``index`` (0-based) as a PNG: the virtual image it planned on, cut to
+    """Write repetition ``index`` (0-based) as a PNG: the virtual image before it, cut to
     the table, alone and with the planned (blue) and executed (green) paths, titled with the
     scores before and after it."""
     import matplotlib
@@ -900,7 +900,7 @@ def plot_repetition(run: CleaningRun, index: int, path: Path) -> Path:
     paths = table_crop(path_overlay(rep), run.scene)
     fig, axes = plt.subplots(1, 2, figsize=(8.4, 4.2), dpi=110)
     axes[0].imshow(seen)
-    axes[0].set_title("the view it planned on (virtual camera)", fontsize=9)
+    axes[0].set_title("the virtual view before this repetition", fontsize=9)
     axes[1].imshow(paths)
     axes[1].set_title("planned and executed sponge paths", fontsize=9)
     for ax in axes:
