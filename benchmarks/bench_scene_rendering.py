@@ -5,7 +5,7 @@
 - ``texture_build_ms``: median time to rebuild the textures of a new world state (ink blended,
   lentils drawn, mip pyramid, ground-truth virtual image), what every ``world.wipe`` costs once.
 - ``virtual_ms``: ``ground_truth_virtual`` of a cached state.
-- ``mae_error_free``, ``mae_after_g``, ``mae_without_g``: mean absolute difference [RGB levels]
+- ``mae_rgb_error_free``, ``mae_rgb_after_g``, ``mae_rgb_without_g``: mean absolute difference [RGB levels]
   on the table between the ground-truth virtual image and the warped robot image, with no
   kinematic error, with camera errors corrected by a calibrated G, and uncorrected.
 - ``area_error_pct``, ``centroid_error_mm``: the segmentation's worst errors over three
@@ -79,9 +79,9 @@ def main() -> None:
                 "frame_ms": round(frame, 3),
                 "texture_build_ms": round(build, 3),
                 "virtual_ms": round(virtual, 4),
-                "mae_error_free": round(mae(free, plain, q), 2),
-                "mae_after_g": round(mae(renderer, corrected, q), 2),
-                "mae_without_g": round(mae(renderer, plain, q), 2),
+                "mae_rgb_error_free": round(mae(free, plain, q), 2),
+                "mae_rgb_after_g": round(mae(renderer, corrected, q), 2),
+                "mae_rgb_without_g": round(mae(renderer, plain, q), 2),
                 "area_error_pct": round(area_err, 2),
                 "centroid_error_mm": round(centroid_err * 1e3, 2),
             }

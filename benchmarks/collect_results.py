@@ -96,7 +96,10 @@ def run_benchmark(script: Path, timeout: float) -> BenchResult:
 
 
 def _value(value: object) -> str:
+    """A figure as the table shows it: 4 significant digits, whole numbers from 1e3 to 1e6."""
     if isinstance(value, float):
+        if 1e3 <= abs(value) < 1e6:
+            return f"{value:.0f}"  # 58990, not 5.899e+04
         return f"{value:.4g}"
     return json.dumps(value) if isinstance(value, list | dict) else str(value)
 

@@ -75,11 +75,15 @@ def check_output_file(path: Path | str, option: str) -> Path:
 
 
 def write_figure_atomic(figure: Any, path: Path, dpi: float | None = None) -> Path:
-    """Save a matplotlib figure as PNG at ``path`` atomically (:func:`write_bytes_atomic`) and close it."""
+    """Save a matplotlib figure as PNG at ``path`` atomically (:func:`write_bytes_atomic`) and close it.
+
+    The PNG is cut to what the figure draws (``bbox_inches="tight"``): legends placed outside
+    the axes are kept whole, and the blank margins go.
+    """
     from matplotlib import pyplot as plt
 
     buffer = io.BytesIO()
-    figure.savefig(buffer, format="png", dpi=dpi)
+    figure.savefig(buffer, format="png", dpi=dpi, bbox_inches="tight", pad_inches=0.1)
     plt.close(figure)
     write_bytes_atomic(path, buffer.getvalue())
     return path
