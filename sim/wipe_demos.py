@@ -599,8 +599,25 @@ def _demos(
         return
     context = multiprocessing.get_context("spawn")
     initargs = (settings, G, planner)
-    with context.Pool(min(workers, len(indices)), initializer=_worker_init, initargs=initargs) as pool:
+    with _sigint_ignored_by_children():
+        pool = context.Pool(min(workers, len(indices)), initializer=_worker_init, initargs=initargs)
+    with pool:
         yield from pool.imap(_worker_make, [(i, seed) for i in indices], chunksize=1)
+
+
+@contextmanager
+def _sigint_ignored_by_children() -> Iterator[None]:
+    """Start worker processes with SIGINT ignored: an ignored signal stays ignored across the
+    spawn's exec, so a Ctrl-C while a worker still imports (before :func:`_worker_init`) does
+    not print its traceback; the parent's handler is back once they are started."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 @contextmanager

@@ -353,9 +353,13 @@ def _generate(args: argparse.Namespace) -> int:
                 followup_planner=followup_planner,
             )
     except KeyboardInterrupt:
+        kept = (
+            f"{out} keeps every complete batch"
+            if out.exists()
+            else f"no batch was complete; {out} was not written"
+        )
         print(
-            f"tableclean generate: interrupted; {out} keeps every complete batch. "
-            "Run the same command again to resume.",
+            f"tableclean generate: interrupted; {kept}. Run the same command again to resume.",
             file=sys.stderr,
         )
         return 130
@@ -401,9 +405,14 @@ def _merge(args: argparse.Namespace) -> int:
                 args.out, args.sources, SweepDemo, tasks=tasks, progress=not args.no_progress
             )
     except KeyboardInterrupt:
+        merged = Path(args.out)
+        kept = (
+            f"{merged} keeps every complete batch"
+            if merged.exists()
+            else f"no batch was complete; {merged} was not written"
+        )
         print(
-            f"tableclean merge: interrupted; {args.out} keeps every complete batch. "
-            "Run the same command again to resume.",
+            f"tableclean merge: interrupted; {kept}. Run the same command again to resume.",
             file=sys.stderr,
         )
         return 130

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -230,3 +231,39 @@ def test_merge_aggregates_two_dagger_rounds_with_their_shared_fresh_demos_once(
         assert [d.scene_json for d in f] == kept
         assert report["filtered"] == sum(d.task == "wipe-marker" for d in a) and report["count"] == len(kept)
         assert f.settings["merged"][0]["tasks"] == ["wipe-lentils"]
+
+
+def _children(pid: int) -> list[int]:
+    """The child processes of ``pid`` (Linux /proc)."""
+    try:
+        text = Path(f"/proc/{pid}/task/{pid}/children").read_text()
+    except OSError:
+        return []
+    return [int(c) for c in text.split()]
+
+
+@pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="needs Linux /proc")
+def test_ctrl_c_while_the_workers_start_ends_with_one_line_and_no_traceback(tmp_path: Path) -> None:
+    import signal
+    import time
+
+    out = tmp_path / "w.h5"
+    command = [sys.executable, "-m", "tableclean", "generate", "--count", "8", "--workers", "2"]
+    process = subprocess.Popen(
+        [*command, "--seed", "3", "--out", str(out), "--no-progress"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,  # its own process group, as a terminal's Ctrl-C reaches it
+    )
+    deadline = time.monotonic() + 120
+    while len(_children(process.pid)) < 2 and time.monotonic() < deadline and process.poll() is None:
+        time.sleep(0.05)
+    assert len(_children(process.pid)) >= 2, "the worker pool did not start"
+    time.sleep(0.5)  # the workers are importing, before their initializer
+    os.killpg(process.pid, signal.SIGINT)
+    _, err = process.communicate(timeout=120)
+    assert process.returncode == 130
+    assert "Traceback" not in err and "KeyboardInterrupt" not in err, err
+    assert err.strip().endswith("Run the same command again to resume.")
+    assert f"{out} was not written" in err or f"{out} keeps every complete batch" in err
