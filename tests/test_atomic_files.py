@@ -6,7 +6,8 @@ from pathlib import Path
 
 import pytest
 
-from tableclean.vision.atomic_files import write_bytes_atomic, write_text_atomic
+from tableclean.errors import OutputPathError
+from tableclean.vision.atomic_files import check_output_file, write_bytes_atomic, write_text_atomic
 
 
 def test_write_replaces_the_file_and_leaves_no_temporary(tmp_path: Path) -> None:
@@ -32,3 +33,15 @@ def test_written_files_get_the_usual_permissions(tmp_path: Path) -> None:
     plain = tmp_path / "b.txt"
     plain.write_text("x")
     assert path.stat().st_mode == plain.stat().st_mode
+
+
+@pytest.mark.skipif(not Path("/proc/self").is_dir(), reason="needs Linux /proc")
+def test_a_folder_that_refuses_files_even_to_root_is_refused_before_the_run() -> None:
+    # /proc takes no new files whatever the permission bits say (os.access passes for root)
+    with pytest.raises(
+        OutputPathError, match=r"--html /proc/x.html: its folder /proc: cannot write in /proc"
+    ):
+        check_output_file("/proc/x.html", "--html")
+    with pytest.raises(OutputPathError, match=r"^cannot write /proc/x.html: ") as caught:
+        write_bytes_atomic(Path("/proc/x.html"), b"x")
+    assert ".tmp" not in str(caught.value)  # the path asked for, not the temporary file

@@ -18,8 +18,13 @@ def write_text_atomic(path: Path, text: str) -> None:
 
 def write_bytes_atomic(path: Path, data: bytes) -> None:
     """Write ``data`` to ``path`` atomically: a reader sees the old file or the new one, never half."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    except OSError as exc:  # name the file asked for, not the temporary one
+        raise OutputPathError(
+            f"cannot write {path}: {exc.strerror or exc}; give a path in a folder you can write in"
+        ) from exc
     try:
         # mkstemp makes the file private (0600); give it the mode a plain open() would
         umask = os.umask(0)
@@ -39,8 +44,9 @@ def write_bytes_atomic(path: Path, data: bytes) -> None:
 def check_output_folder(path: Path | str, option: str = "--out") -> Path:
     """Check, before a long run, that ``path`` is or can be made a folder this process writes in.
 
-    Nothing is created: the nearest existing folder on the way must be writable, and no
-    file may stand where a folder is needed.
+    Nothing is left behind: the nearest existing folder on the way must take a file (one is
+    made there and removed at once, which also finds read-only file systems and folders that
+    refuse files even to root), and no file may stand where a folder is needed.
 
     Returns:
         ``path`` as a Path.
@@ -57,6 +63,13 @@ def check_output_folder(path: Path | str, option: str = "--out") -> Path:
         raise OutputPathError(f"{option} {folder} {where} a file; give a folder")
     if not os.access(existing, os.W_OK | os.X_OK):
         raise OutputPathError(f"{option} {folder}: no permission to write in {existing}; give another folder")
+    try:
+        with tempfile.TemporaryFile(dir=existing):
+            pass
+    except OSError as exc:
+        raise OutputPathError(
+            f"{option} {folder}: cannot write in {existing} ({exc.strerror or exc}); give another folder"
+        ) from exc
     return folder
 
 
