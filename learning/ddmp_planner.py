@@ -28,10 +28,10 @@ pixel centres on integer coordinates, k -> k, the convention of the data sets' `
 (OpenCV's, which the sweep camera's crop and resize follow). There is no half-pixel offset
 between the two, and the tests pin it. A soft-argmax is a mean, though: probability mass away
 from the object pulls it toward the centroid of that mass, the image centre (99.5, 99.5) px for
-a uniform map (the mean of pixels 0-199). The training markers lie at columns ~45-70 and rows ~90-110, so a weakly
-peaked map errs to larger columns (the +4.6 px column bias once seen) and hardly in rows. The
-cure is a sharper, better-trained map (stage 1 on inserted objects anywhere in the image),
-not a change of the coordinates.
+a uniform map (the mean of pixels 0-199). The training markers lie at columns ~45-70 and
+rows ~90-110, so a weakly peaked map errs to larger columns (the +4.6 px column bias once
+seen) and hardly in rows. The cure is a sharper, better-trained map (stage 1 on inserted
+objects anywhere in the image), not a change of the coordinates.
 
 Training (``train.py``) has paper 2's three stages: (1) the convolutions, through the
 soft-argmax, on the object position; (2) the fully connected layers on (marker position, s) ->

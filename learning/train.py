@@ -1124,10 +1124,12 @@ def train(
 
 def add_train_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the options of ``tableclean train`` to ``parser``."""
-    parser.add_argument("--planner", choices=PLANNERS, default="gmm", help="gmm (paper 1) or ddmp (paper 2)")
+    parser.add_argument(
+        "--planner", choices=PLANNERS, default="gmm", help="gmm (paper 1, the default) or ddmp (paper 2)"
+    )
     parser.add_argument("--data", required=True, help="HDF5 set of `tableclean generate` (wipe or sweep)")
     parser.add_argument("--out", required=True, help="output folder: checkpoint.pt, metrics.csv, curves.png")
-    parser.add_argument("--arch", choices=GMM_ARCHS, default="small", help="GMM network")
+    parser.add_argument("--arch", choices=GMM_ARCHS, default="small", help="GMM network (default small)")
     parser.add_argument("--epochs", type=int, default=10, help="epochs (D-DMP: per stage) (default 10)")
     parser.add_argument("--stage-epochs", type=int, nargs=3, help="D-DMP epochs of stages 1, 2, 3")
     parser.add_argument(
@@ -1172,7 +1174,9 @@ def add_train_arguments(parser: argparse.ArgumentParser) -> None:
         help="GMM: the tasks whose demos the coverage term applies to (default wipe-marker)",
     )
     parser.add_argument("--dropout", type=float, help="GMM dropout (default 0.5 alexnet, 0 small)")
-    parser.add_argument("--augment", type=int, default=1, help="GMM augmentation factor (paper 1: 21)")
+    parser.add_argument(
+        "--augment", type=int, default=1, help="GMM augmentation factor (default 1, none; paper 1: 21)"
+    )
     parser.add_argument(
         "--augment-max-shift",
         type=float,
