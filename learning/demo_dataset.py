@@ -970,7 +970,8 @@ class DemoDataset(Sequence[DemoT]):
         for name in names:
             if not len(self.split(name)):
                 raise DatasetError(
-                    f"{self.path}: its {name} split is empty ({self._count} demos in all); "
+                    f"{self.path}: its {name} split is empty "
+                    f"({self._count} demo{'' if self._count == 1 else 's'} in all); "
                     "generate a set of at least 2 demos (70 % go to train, the rest to test)."
                 )
 

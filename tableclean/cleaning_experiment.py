@@ -829,10 +829,14 @@ def add_experiment_paper1_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scenes", type=int, default=5, help="experiments per task and height (default 5)")
     parser.add_argument("--reps", type=int, default=5, help="repetitions per experiment (default 5)")
     parser.add_argument(
-        "--heights", type=float, nargs="+", default=list(PAPER1_HEIGHTS), help="table heights h_t [m]"
+        "--heights",
+        type=float,
+        nargs="+",
+        default=list(PAPER1_HEIGHTS),
+        help="table heights h_t [m] (default -0.05 -0.10 -0.15, as paper 1)",
     )
     parser.add_argument(
-        "--tasks", nargs="+", choices=TASKS, default=list(TASKS), help="marker and/or lentils"
+        "--tasks", nargs="+", choices=TASKS, default=list(TASKS), help="marker and/or lentils (default both)"
     )
     parser.add_argument("--seed", type=int, default=0, help="experiment seed (default 0)")
     parser.add_argument("--no-baseline", action="store_true", help="skip the segment-then-script baseline")

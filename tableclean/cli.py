@@ -176,6 +176,8 @@ def _parse_head(text: str) -> dict[str, float]:
 def _read_image(path: str) -> np.ndarray:
     import cv2
 
+    if not Path(path).is_file():  # before OpenCV, which warns on stderr about a missing file
+        raise ImageFormatError(f"cannot read the image {path}: no such file; give the path of a camera image")
     bgr = cv2.imread(path, cv2.IMREAD_COLOR)
     if bgr is None:
         raise ImageFormatError(f"cannot read the image {path}: missing, or not an image OpenCV can decode")
@@ -217,10 +219,12 @@ def _calibrate(args: argparse.Namespace) -> int:
     virtual = VirtualCamera(robot, camera, args.table_height, eye=args.eye)
     check_views: list[MarkerView] = []
     if not args.image and (args.q or args.markers):
-        given = " and ".join(o for o, v in (("--q", args.q), ("--markers", args.markers)) if v)
+        given = [o for o, v in (("--q", args.q), ("--markers", args.markers)) if v]
+        verb = "describes" if len(given) == 1 else "describe"
         raise CalibrationError(
-            f"{given} describe(s) --image views; without --image the simulated marked table is used. "
-            "Give the images too, or drop them"
+            f"{' and '.join(given)} {verb} the views given with --image, and there is no --image; "
+            "without --image the simulated marked table is used. Give the images too, or drop "
+            f"{' and '.join(given)}"
         )
     if args.image:
         if args.q and len(args.q) != len(args.image):

@@ -493,7 +493,10 @@ def check_port(port: int, attempts: int = PORT_ATTEMPTS) -> int:
         ViewerError: not an integer in [1, 65535 - attempts].
     """
     if not (isinstance(port, int) and 1 <= port <= 65535 - attempts):
-        raise ViewerError(f"--port must be an integer in [1, {65535 - attempts}]; got {port!r}")
+        raise ViewerError(
+            f"--port must be an integer in [1, {65535 - attempts}] (the live viewer tries it and the "
+            f"{attempts - 1} ports above it); got {port!r}"
+        )
     return port
 
 

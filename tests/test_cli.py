@@ -64,8 +64,8 @@ def test_unreachable_height_is_a_clear_error_not_a_traceback(
 @pytest.mark.parametrize(
     ("argv", "message"),
     [
-        (["calibrate", "--q", "0,0,0"], "--q describe(s) --image views; without --image"),
-        (["calibrate", "--markers", "{folder}/m.json"], "--markers describe(s) --image views"),
+        (["calibrate", "--q", "0,0,0"], "--q describes the views given with --image, and there is no"),
+        (["calibrate", "--markers", "{folder}/m.json"], "--markers describes the views given with --image"),
         (["clean", "--view", "--port", "70000", "--out", "{folder}/o"], "must be an integer in [1, 65485]"),
         (["sweep", "--view", "--port", "0"], "--port must be an integer"),
         (["view", "--live", "--hold", "-1"], "--hold must be a number of seconds >= 0; got -1.0"),
@@ -156,6 +156,7 @@ def test_an_os_error_met_on_the_way_is_a_message_not_a_traceback(
     assert main(["calibrate", "--arm", "left", "--out", str(blocker / "calibration.json")]) == 2
     err = capsys.readouterr().err
     assert err.startswith("tableclean calibrate: error: ") and "check the path and its permissions" in err
+    assert f"{blocker} is a file, not a folder" in err
     assert "Traceback" not in err
 
 

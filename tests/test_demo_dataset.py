@@ -233,7 +233,7 @@ def test_an_empty_split_is_named_before_training_or_scoring(tmp_path: Path) -> N
     write_wipe(path, count=1, batch=1)
     dataset = DemoDataset(path, WipeDemo)
     dataset.require_demos("train")
-    with pytest.raises(DatasetError, match="its test split is empty \\(1 demos in all\\); generate"):
+    with pytest.raises(DatasetError, match="its test split is empty \\(1 demo in all\\); generate"):
         dataset.require_demos("train", "test")
 
 

@@ -22,8 +22,14 @@ def write_bytes_atomic(path: Path, data: bytes) -> None:
         path.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     except OSError as exc:  # name the file asked for, not the temporary one
+        blocker = next((p for p in path.parents if p.exists()), None)
+        why = (
+            f"{blocker} is a file, not a folder"
+            if blocker is not None and not blocker.is_dir()
+            else exc.strerror or str(exc)
+        )
         raise OutputPathError(
-            f"cannot write {path}: {exc.strerror or exc}; give a path in a folder you can write in"
+            f"cannot write {path}: {why}; check the path and its permissions, or give another"
         ) from exc
     try:
         # mkstemp makes the file private (0600); give it the mode a plain open() would
