@@ -7,7 +7,13 @@ baseline, with a figure of planned (blue) and demonstrated (green) paths. The ru
 folder holds ``checkpoint.pt``, ``metrics.csv`` and ``curves.png`` (paper 1 Fig. 6);
 running the script again resumes instead of retraining.
 
-    python examples/train_planner.py                 # 40 demos, 3 epochs (a couple of minutes)
+What to expect: 40 demonstrations are too few for this task. Trained 20 epochs with
+factor-5 augmentation (under a minute here), the planner's test MAE comes to about the mean
+path's (4.59 against 4.63 cm on seed 0): it has learned the mean wipe and not yet where the
+dirt is. The shipped ``models/gmm_small.pt`` needed 1154 demonstrations, factor-21
+augmentation and 48 epochs to reach 2.1 cm against 4.5 cm (``examples/train_shipped_models.py``).
+
+    python examples/train_planner.py                 # 40 demos, 20 epochs (under a minute)
     python examples/train_planner.py --quick         # 16 demos, 1 epoch
 """
 
@@ -31,7 +37,7 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=Path("out/train_example"), help="working folder")
     args = parser.parse_args()
     # one worker on a few demos: starting a second process costs more than it saves
-    count, epochs, workers = ("16", "1", "1") if args.quick else ("40", "3", "2")
+    count, epochs, augment, workers = ("16", "1", "1", "1") if args.quick else ("40", "20", "5", "2")
     data, runs = args.out / f"wipe{count}.h5", args.out / "gmm"
 
     run(
@@ -40,7 +46,8 @@ def main() -> None:
     )  # fmt: skip
     run(
         "train", "--planner", "gmm", "--data", str(data), "--out", str(runs), "--epochs", epochs,
-        "--batch-size", "8", "--threads", "1", "--resume", "--no-progress",
+        "--augment", augment, "--lr-drop-epochs", "4", "--batch-size", "8", "--threads", "1",
+        "--resume", "--no-progress",
     )  # fmt: skip
     run(
         "evaluate-planner", "--checkpoint", str(runs / "checkpoint.pt"), "--data", str(data),
