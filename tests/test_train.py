@@ -318,6 +318,23 @@ def test_ddmp_trains_in_three_stages_with_paper_schedules(sweep_set: Path, tmp_p
     assert runs["fc"][-1]["test_forcing_nmse"] < 0.5 * runs["fc"][0]["test_forcing_nmse"]
 
 
+def test_ddmp_stage3_learns_end_to_end_from_the_images(sweep_set: Path, tmp_path: Path) -> None:
+    """Stage 3 trains the whole network on the forcing loss, the soft-argmax included: from
+    untrained convolutions and stage-2 layers, one epoch at paper 2's 1e-3 against the same
+    epoch at a learning rate of ~0."""
+    finals = {}
+    for name, rate in (("frozen", 1e-12), ("trained", 1e-3)):
+        config = TrainConfig(
+            planner="ddmp", stage_epochs=(0, 40, 1), stage_batches=(7, 100, 100), stage3_lr=rate, threads=2
+        )
+        history = train(config, sweep_set, tmp_path / name, progress=False).history
+        assert int(history[-1]["stage"]) == 3
+        finals[name] = history[-1]
+    # measured: NMSE 0.83 -> 0.39, the soft-argmax 55 -> 46 px from the markers
+    assert finals["trained"]["test_forcing_nmse"] < 0.6 * finals["frozen"]["test_forcing_nmse"]
+    assert finals["trained"]["test_position_error_px"] < finals["frozen"]["test_position_error_px"] - 5.0
+
+
 def test_ddmp_batches_count_clock_samples_as_paper2(sweep_set: Path) -> None:
     assert TrainConfig(planner="ddmp").global_batch == 100  # paper 2: 100 data points
     config = TrainConfig(planner="ddmp", stage_batches=(4, 100, 50))
