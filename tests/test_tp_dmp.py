@@ -70,7 +70,8 @@ def test_forcing_terms_come_from_gmr_on_clock_and_task() -> None:
     assert not np.allclose(forcing, model.forcing(TASK_PARAMS[2], s), atol=1e-3)
     # the same conditional mean from the gmr library, on the mixture mapped back to data units
     mixture = model.mixture_
-    assert mixture is not None and mixture.means_ is not None and mixture.covariances_ is not None
+    assert mixture is not None and mixture.priors_ is not None
+    assert mixture.means_ is not None and mixture.covariances_ is not None
     scale, offset = model._scale, model._offset
     reference = GMM(
         len(mixture.priors_),
