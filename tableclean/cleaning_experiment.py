@@ -45,6 +45,8 @@ from tqdm import tqdm
 
 from tableclean.cleaning_pipeline import (
     DEFAULT_GMM_CHECKPOINT,
+    EXECUTED_RGB8,
+    PLANNED_RGB8,
     TARGETS,
     CleanConfig,
     CleaningPipeline,
@@ -53,6 +55,7 @@ from tableclean.cleaning_pipeline import (
     add_replan_argument,
     calibrate_scene,
     check_table_height,
+    legend_lines,
     load_planner_of_kind,
     path_overlay,
     random_table_scene,
@@ -540,6 +543,10 @@ def plot_repetitions(results: Paper1Results, task: str, path: Path) -> Path:
     return write_figure_atomic(fig, path, dpi=110)
 
 
+#: The teacher's demonstration in Figs. 8 and 10 (RGB, 0-255): orange.
+TEACHER_RGB8 = (240, 140, 20)
+
+
 def _teacher_overlay(experiment: Experiment) -> ImageU8:
     """The first repetition's image with the planned (blue), executed (green) and teacher's (orange) paths."""
     import cv2
@@ -550,7 +557,7 @@ def _teacher_overlay(experiment: Experiment) -> ImageU8:
     teacher = demonstrate(experiment.run.scene, rng, OVERLAY_TEACHER).points
     pixels = np.asarray(VIRTUAL_FRAME.table_to_pixels(teacher), dtype=float) * 2
     points = np.round(pixels * 4).astype(np.int32).reshape(-1, 1, 2)
-    cv2.polylines(image, [points], False, (240, 140, 20), 2, cv2.LINE_AA, shift=2)
+    cv2.polylines(image, [points], False, TEACHER_RGB8, 2, cv2.LINE_AA, shift=2)
     return table_crop(np.asarray(image, dtype=np.uint8), experiment.run.scene)
 
 
@@ -563,7 +570,6 @@ def plot_top4(results: Paper1Results, task: str, path: Path) -> Path:
     repetition's image with its paths.
     """
     plt = _pyplot()
-    from matplotlib.lines import Line2D
 
     best = sorted(results.select(task), key=lambda e: e.final)[:4]
     fig, axes = plt.subplots(3, len(best), figsize=(3.6 * len(best), 8.4), squeeze=False)
@@ -584,11 +590,13 @@ def plot_top4(results: Paper1Results, task: str, path: Path) -> Path:
         for row in axes:
             row[column].set_axis_off()
     fig.legend(
-        handles=[
-            Line2D([], [], color=(40 / 255, 90 / 255, 230 / 255), lw=2, label="planned"),
-            Line2D([], [], color=(40 / 255, 200 / 255, 60 / 255), lw=2, label="executed"),
-            Line2D([], [], color=(240 / 255, 140 / 255, 20 / 255), lw=2, label="teacher's demonstration"),
-        ],
+        handles=legend_lines(
+            (
+                (PLANNED_RGB8, "planned"),
+                (EXECUTED_RGB8, "executed"),
+                (TEACHER_RGB8, "teacher's demonstration"),
+            )
+        ),
         loc="lower center",
         ncol=3,
         fontsize=9,

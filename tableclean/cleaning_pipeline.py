@@ -64,7 +64,7 @@ import json
 import math
 import time
 import warnings
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, NamedTuple, Protocol, runtime_checkable
@@ -122,6 +122,10 @@ from tableclean.vision.virtual_camera import VIRTUAL_FRAME
 
 FloatArray = NDArray[np.float64]
 ImageU8 = NDArray[np.uint8]
+
+#: Path colours of the figures (RGB, 0-255), as in the papers: planned blue, executed green.
+PLANNED_RGB8 = (40, 90, 230)
+EXECUTED_RGB8 = (40, 200, 60)
 
 #: The issue's targets after 5 repetitions: marker area left under 10 % (m1), lentils under
 #: 0.06 m from corner o (m2).
@@ -810,9 +814,18 @@ def path_overlay(repetition: Repetition) -> ImageU8:
         points = np.round(pixels * 4).astype(np.int32).reshape(-1, 1, 2)  # 2 fractional bits
         cv2.polylines(image, [points], False, rgb, 2, cv2.LINE_AA, shift=2)
 
-    polyline(repetition.executed, (40, 200, 60))
-    polyline(repetition.planned, (40, 90, 230))
+    polyline(repetition.executed, EXECUTED_RGB8)
+    polyline(repetition.planned, PLANNED_RGB8)
     return np.asarray(image, dtype=np.uint8)
+
+
+def legend_lines(entries: Sequence[tuple[tuple[int, int, int], str]]) -> list[Any]:
+    """Legend handles for paths drawn into images: a 2-pixel line of each (RGB 0-255, label)."""
+    from matplotlib.lines import Line2D
+
+    return [
+        Line2D([], [], color=(r / 255, g / 255, b / 255), lw=2, label=label) for (r, g, b), label in entries
+    ]
 
 
 def plot_metrics(run: CleaningRun, path: Path) -> Path:
@@ -893,7 +906,6 @@ def plot_repetition(run: CleaningRun, index: int, path: Path) -> Path:
 
     matplotlib.use("Agg")
     from matplotlib import pyplot as plt
-    from matplotlib.lines import Line2D
 
     rep = run.repetitions[index]
     seen = table_crop(np.repeat(np.repeat(rep.virtual_image, 2, axis=0), 2, axis=1), run.scene)
@@ -906,10 +918,7 @@ def plot_repetition(run: CleaningRun, index: int, path: Path) -> Path:
     for ax in axes:
         ax.set_axis_off()
     axes[1].legend(
-        handles=[
-            Line2D([], [], color=(40 / 255, 90 / 255, 230 / 255), lw=2, label="planned"),
-            Line2D([], [], color=(40 / 255, 200 / 255, 60 / 255), lw=2, label="executed"),
-        ],
+        handles=legend_lines(((PLANNED_RGB8, "planned"), (EXECUTED_RGB8, "executed"))),
         loc="lower right",
         fontsize=8,
     )

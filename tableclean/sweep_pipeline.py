@@ -40,8 +40,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from tableclean.cleaning_pipeline import (
+    EXECUTED_RGB8,
+    PLANNED_RGB8,
     SHIPPED_MODELS,
     add_viewer_arguments,
+    legend_lines,
     load_planner_of_kind,
     planner_checkpoint_help,
 )
@@ -334,6 +337,10 @@ def load_ddmp_planner(path: str | Path | None) -> Planner[Any]:
     return load_planner_of_kind(path, "ddmp", DEFAULT_DDMP_CHECKPOINT)
 
 
+#: The trash's path in the sweep figures (RGB, 0-255): red.
+TRASH_PATH_RGB8 = (220, 40, 40)
+
+
 def sweep_overlay(outcome: SweepOutcome) -> ImageU8:
     """The network image, 3x, with the planned brush path in blue, the executed one in green,
     the trash's path in red.
@@ -353,9 +360,9 @@ def sweep_overlay(outcome: SweepOutcome) -> ImageU8:
         points = np.round(pixels * 4).astype(np.int32).reshape(-1, 1, 2)  # 2 fractional bits
         cv2.polylines(image, [points], False, rgb, 2, cv2.LINE_AA, shift=2)
 
-    polyline(outcome.executed[:, :2], (40, 200, 60))
-    polyline(outcome.planned[:, :2], (40, 90, 230))
-    polyline(outcome.trash_path, (220, 40, 40))
+    polyline(outcome.executed[:, :2], EXECUTED_RGB8)
+    polyline(outcome.planned[:, :2], PLANNED_RGB8)
+    polyline(outcome.trash_path, TRASH_PATH_RGB8)
     return np.asarray(image, dtype=np.uint8)
 
 
@@ -397,17 +404,18 @@ def plot_sweep_image(outcome: SweepOutcome, path: Path) -> Path:
 
     matplotlib.use("Agg")
     from matplotlib import pyplot as plt
-    from matplotlib.lines import Line2D
 
     fig, ax = plt.subplots(figsize=(5.6, 5.9), dpi=110)
     ax.imshow(sweep_overlay(outcome))
     ax.set_axis_off()
     ax.legend(
-        handles=[
-            Line2D([], [], color=(40 / 255, 90 / 255, 230 / 255), lw=2, label="brush, planned"),
-            Line2D([], [], color=(40 / 255, 200 / 255, 60 / 255), lw=2, label="brush, executed"),
-            Line2D([], [], color=(220 / 255, 40 / 255, 40 / 255), lw=2, label="trash"),
-        ],
+        handles=legend_lines(
+            (
+                (PLANNED_RGB8, "brush, planned"),
+                (EXECUTED_RGB8, "brush, executed"),
+                (TRASH_PATH_RGB8, "trash"),
+            )
+        ),
         loc="lower left",
         fontsize=8,
     )
