@@ -799,7 +799,7 @@ def _regions(ax: Any) -> None:
     )
     ax.set_xlabel("y [m]")
     ax.set_ylabel("x [m]")
-    ax.set_aspect("equal")  # y to the right, x up: as the sweep camera's images show the table
+    ax.set_aspect("equal")  # y to the right, as the sweep camera's images show the table
     ax.grid(alpha=0.3)
 
 
@@ -883,9 +883,10 @@ def write_figures(result: ExperimentResult, out: Path) -> list[Path]:
             ax.grid(alpha=0.3)
         from matplotlib.lines import Line2D
 
+        handles, labels = axes[0].get_legend_handles_labels()
         axes[0].legend(
-            handles=[*axes[0].get_legend_handles_labels()[0], Line2D([], [], color="k", ls="--", lw=1)],
-            labels=[*axes[0].get_legend_handles_labels()[1], "executed (dashed, on the plan)"],
+            handles=[*handles, Line2D([], [], color="k", ls="--", lw=1)],
+            labels=[*labels, "executed (dashed, on the plan)"],
             fontsize=8,
         )
         axes[0].set_title("temporal scaling (ddmp, trial 0): planned (solid) and executed (dashed)")
