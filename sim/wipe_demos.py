@@ -62,8 +62,10 @@ from __future__ import annotations
 import copy
 import math
 import multiprocessing
+import pickle
 import signal
 import sys
+import tempfile
 import threading
 import time
 from collections.abc import Iterator, Sequence
@@ -570,10 +572,17 @@ class GenerationReport(NamedTuple):
 _MAKER: WipeDemoMaker | None = None
 
 
-def _worker_init(settings: WipeDemoSettings, G: FloatArray, planner: FollowupPlanner | None) -> None:
-    """Pool initializer: one maker (robot, tracker, camera) per worker; Ctrl-C is the parent's."""
+def _worker_init(settings: WipeDemoSettings, G: FloatArray, planner_file: str | None) -> None:
+    """Pool initializer: one maker (robot, tracker, camera) per worker; Ctrl-C is the parent's.
+
+    The follow-up planner comes pickled in a file (:func:`_demos`), not in the pool's arguments.
+    """
     global _MAKER
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    planner = None
+    if planner_file is not None:
+        with open(planner_file, "rb") as handle:
+            planner = pickle.load(handle)  # written by this run's parent process
     _MAKER = WipeDemoMaker(settings, G, planner=planner)
 
 
@@ -598,18 +607,29 @@ def _demos(
             yield maker.make(i, seed)
         return
     context = multiprocessing.get_context("spawn")
-    initargs = (settings, G, planner)
-    with _sigint_ignored_by_children():
-        pool = context.Pool(min(workers, len(indices)), initializer=_worker_init, initargs=initargs)
-    with pool:
-        yield from pool.imap(_worker_make, [(i, seed) for i in indices], chunksize=1)
+    with tempfile.TemporaryDirectory(prefix="tableclean-workers-") as folder:
+        planner_file = None
+        if planner is not None:
+            planner_file = str(Path(folder) / "followup_planner.pickle")
+            with open(planner_file, "wb") as handle:
+                pickle.dump(planner, handle)
+        initargs = (settings, G, planner_file)
+        with _sigint_ignored_by_children():
+            pool = context.Pool(min(workers, len(indices)), initializer=_worker_init, initargs=initargs)
+        with pool:
+            yield from pool.imap(_worker_make, [(i, seed) for i in indices], chunksize=1)
 
 
 @contextmanager
 def _sigint_ignored_by_children() -> Iterator[None]:
     """Start worker processes with SIGINT ignored: an ignored signal stays ignored across the
     spawn's exec, so a Ctrl-C while a worker still imports (before :func:`_worker_init`) does
-    not print its traceback; the parent's handler is back once they are started."""
+    not print its traceback; the parent's handler is back once they are started.
+
+    The parent ignores it too while the pool starts: the workers' fork and exec, milliseconds,
+    as their arguments are small (a follow-up planner, megabytes, would fill the spawn pipe and
+    keep the parent waiting on each worker's imports; :func:`_demos` sends it in a file).
+    """
     if threading.current_thread() is not threading.main_thread():
         yield
         return

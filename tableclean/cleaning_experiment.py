@@ -402,17 +402,26 @@ class Paper1Results(NamedTuple):
 
     def comparisons(self) -> list[dict[str, Any]]:
         """Learned minus baseline final truth, paired by scene, per task and condition
-        (:func:`paired_difference`); empty without the baseline."""
+        (:func:`paired_difference`); empty without the baseline. A scene where either score is
+        NaN (every lentil off the table) is left out and counted in ``unpaired``."""
         rows = []
         for task in self.config.tasks:
             for condition in CONDITIONS:
                 learned = {e.scene_seed: e.final for e in self.select(task, "learned", condition)}
                 baseline = {e.scene_seed: e.final for e in self.select(task, "baseline", condition)}
-                seeds = [s for s in learned if s in baseline]
+                common = [s for s in learned if s in baseline]
+                seeds = [s for s in common if math.isfinite(learned[s]) and math.isfinite(baseline[s])]
                 if not seeds:
                     continue
                 pair = paired_difference([learned[s] for s in seeds], [baseline[s] for s in seeds])
-                rows.append({"task": task, "condition": condition, **pair._asdict()})
+                rows.append(
+                    {
+                        "task": task,
+                        "condition": condition,
+                        **pair._asdict(),
+                        "unpaired": len(common) - len(seeds),
+                    }
+                )
         return rows
 
 

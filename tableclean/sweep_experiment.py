@@ -799,7 +799,8 @@ def _regions(ax: Any) -> None:
     )
     ax.set_xlabel("y [m]")
     ax.set_ylabel("x [m]")
-    ax.set_aspect("equal")  # y to the right, as the sweep camera's images show the table
+    ax.set_aspect("equal")
+    ax.invert_yaxis()  # x down and y to the right, as the sweep camera's images show the table
     ax.grid(alpha=0.3)
 
 

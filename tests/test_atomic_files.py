@@ -38,8 +38,10 @@ def test_written_files_get_the_usual_permissions(tmp_path: Path) -> None:
 @pytest.mark.skipif(not Path("/proc/self").is_dir(), reason="needs Linux /proc")
 def test_a_folder_that_refuses_files_even_to_root_is_refused_before_the_run() -> None:
     # /proc takes no new files whatever the permission bits say (os.access passes for root)
+    # root passes os.access and meets the probe file; another user meets os.access first
     with pytest.raises(
-        OutputPathError, match=r"--html /proc/x.html: its folder /proc: cannot write in /proc"
+        OutputPathError,
+        match=r"--html /proc/x.html: its folder /proc: (cannot|no permission to) write in /proc",
     ):
         check_output_file("/proc/x.html", "--html")
     with pytest.raises(OutputPathError, match=r"^cannot write /proc/x.html: ") as caught:

@@ -11,7 +11,9 @@ import pytest
 from scipy import stats
 
 from tableclean.cleaning_experiment import (
+    Experiment,
     Paper1Config,
+    Paper1Results,
     lentil_distance_floor,
     markdown_report,
     paired_difference,
@@ -109,6 +111,20 @@ def test_paired_difference_matches_scipy() -> None:
     )
     same = paired_difference(baseline, baseline)
     assert same.mean == 0.0 and same.tied == 15 and math.isnan(same.wilcoxon_p)
+
+
+def test_a_scene_without_a_score_is_left_out_of_the_pairs_and_counted() -> None:
+    # m2 is NaN once every lentil has left the table: that scene cannot be paired
+    def experiment(seed: int, planner: str, final: float) -> Experiment:
+        truth = np.array([0.2, final])
+        return Experiment("lentils", -0.1, seed, planner, "plain", truth, truth, (1.0, 2.0), 0, 0.0, None)  # type: ignore[arg-type]
+
+    finals = {"learned": (0.05, math.nan, 0.04), "baseline": (0.04, 0.03, 0.05)}
+    runs = [experiment(seed, p, f) for p, values in finals.items() for seed, f in enumerate(values)]
+    results = Paper1Results(Paper1Config(tasks=("lentils",)), "", {}, tuple(runs), 0.0)
+    (row,) = results.comparisons()
+    assert row["scenes"] == 2 and row["unpaired"] == 1
+    assert row["mean"] == pytest.approx(0.0) and (row["better"], row["worse"]) == (1, 1)
 
 
 def test_paired_difference_refuses_unpaired_scores() -> None:

@@ -255,6 +255,8 @@ def test_ctrl_c_while_the_workers_start_ends_with_one_line_and_no_traceback(tmp_
         stderr=subprocess.PIPE,
         text=True,
         start_new_session=True,  # its own process group, as a terminal's Ctrl-C reaches it
+        # Ctrl-C as a terminal gives it, even when pytest runs as a background job (SIGINT ignored)
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     deadline = time.monotonic() + 120
     while len(_children(process.pid)) < 2 and time.monotonic() < deadline and process.poll() is None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import tempfile
 from dataclasses import replace
 from pathlib import Path
 
@@ -363,3 +364,20 @@ def test_settings_and_arguments_are_checked_where_they_enter(tmp_path: Path) -> 
     assert not (tmp_path / "x.h5").exists()
     seeds = {demo_seed(0, i) for i in range(100)} | {demo_seed(1, i) for i in range(100)}
     assert len(seeds) == 200 and demo_seed(3, 7) == DEMO_SEED_3_7  # the same seed on every machine
+
+
+def test_worker_processes_make_the_same_followups_with_the_planner_they_load_from_a_file(
+    tmp_path: Path,
+) -> None:
+    # the pool's workers get the follow-up planner through a pickled file (small spawn arguments)
+    settings = WipeDemoSettings(calibration_views=1, followup_fraction=1.0, followup_planner="fixed path")
+    planner = _RecordingPlanner(np.column_stack([np.linspace(-0.40, -0.25, 200), np.full(200, 0.1)]))
+    sets = {}
+    for workers in (1, 2):
+        path = tmp_path / f"w{workers}.h5"
+        generate_wipe_dataset(
+            path, 3, SEED, settings, workers=workers, progress=False, followup_planner=planner
+        )
+        sets[workers] = DemoDataset(path, WipeDemo).checksum
+    assert sets[1] == sets[2]
+    assert not list(Path(tempfile.gettempdir()).glob("tableclean-workers-*/followup_planner.pickle"))
