@@ -50,8 +50,8 @@ DDMP_OPTIONS = (
 GMM_OPTIONS = "--epochs 48 --lr-drop-epochs 8 --batch-size 50 --augment 21 --workers 2 --threads 1"
 #: The rounds of the fixed-axis teacher (:data:`FIXED_AXIS_FROM`) add a coverage term to eq. 7 for
 #: their marker wipes (``--coverage-weight``, ``learning.trajectory_loss.coverage_loss``): eq. 7
-#: alone planned them at 0.47 of their demos' length. Chosen on fresh selection sets (README, "The
-#: coverage term").
+#: alone planned them at 0.47 of their demos' length. Chosen on fresh selection sets
+#: (benchmarks/experiments/HISTORY.md, "The coverage term").
 COVERAGE_OPTIONS = "--coverage-weight 0.1"
 #: ``tableclean generate`` options of the GMM's first round. Its teacher has a habit: it always
 #: starts a wipe at the same end and steps to the same side. The default teacher picks both at
@@ -102,7 +102,7 @@ FIXED_AXIS_FROM = 3
 #: remnant 1-2 cm from the table's near edge, its plans 4-6 cm farther out. Round 4's follow-ups
 #: start from the tables it leaves, and trained on, they end those stalls; its lentil demos, trained
 #: on too, dragged 0.5 cm farther from the corner than round 3 on two fresh selection sets (mostly on
-#: the -0.15 m table), so they stay out (README, "Round 4").
+#: the -0.15 m table), so they stay out (benchmarks/experiments/HISTORY.md, "Round 4").
 MARKER_ONLY_FROM = 4
 
 

@@ -218,13 +218,15 @@ class TrainConfig:
             middle, and without the term the output bias takes up the mean offset before the
             anchor map learns to find the dirt. The loss columns of ``metrics.csv`` include the
             term. On the tests' synthetic stains the anchor then finds them; on the shipped
-            wipe set it settled on the table's corner and edges (README, "Also tried").
+            wipe set it settled on the table's corner and edges (benchmarks/experiments/HISTORY.md,
+            "Also tried").
         coverage_weight: GMM: gain of the coverage term added to eq. 7 for the demos of
             ``coverage_tasks``, the mean over the demonstrated points of their squared distance
             to the nearest planned point over (1 cm)^2 (:func:`coverage_loss`); 0 (default):
             eq. 7 alone, as paper 1. Eq. 7 holds the plan to the demo sample by sample, and
-            the network draws the marker wipes at about half their demos' length (README);
-            the term asks that the plan pass over every demonstrated point, whenever it does.
+            the network draws the marker wipes at about half their demos' length
+            (benchmarks/experiments/HISTORY.md); the term asks that the plan pass over every
+            demonstrated point, whenever it does.
         coverage_tasks: the wipe tasks the coverage term applies to: ``"wipe-marker"`` (the
             default: a wipe must pass over the ink) and ``"wipe-lentils"`` (a drag is
             judged by where it ends, which eq. 7 holds).

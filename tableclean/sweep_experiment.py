@@ -712,8 +712,9 @@ def _sha256(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
-def report_dict(result: ExperimentResult, checkpoint: Path) -> dict[str, Any]:
-    """Every number of the run as JSON values (the ``results.json`` layout)."""
+def report_dict(result: ExperimentResult, checkpoint: Path, name: str | None = None) -> dict[str, Any]:
+    """Every number of the run as JSON values (the ``results.json`` layout); the checkpoint is
+    recorded as ``name`` (default its path) with its SHA-256."""
     cfg = result.config
     conditions: dict[str, Any] = {}
     for condition in cfg.conditions:
@@ -733,7 +734,7 @@ def report_dict(result: ExperimentResult, checkpoint: Path) -> dict[str, Any]:
     return {
         "experiment": "paper2",
         "paper": "paper 2 (Deep-DMP, KUKA LWR), IV-C and Figs. 9-12",
-        "checkpoint": str(checkpoint),
+        "checkpoint": str(checkpoint) if name is None else name,
         "checkpoint_sha256": _sha256(checkpoint) if checkpoint.is_file() else None,
         "seed": cfg.seed,
         "trials": cfg.trials,
@@ -1000,7 +1001,9 @@ def run_experiment_paper2(args: argparse.Namespace) -> int:
             bar.update()
 
         result = run_experiment(planner, config, advance)
-    report = report_dict(result, checkpoint)
+    # the shipped default as paper 1 records it, relative to the repository: the same on every clone
+    shown = args.checkpoint or str(DEFAULT_DDMP_CHECKPOINT.relative_to(DEFAULT_DDMP_CHECKPOINT.parents[1]))
+    report = report_dict(result, checkpoint, shown)
     figures = write_figures(result, out)
     report["outputs"] = [str(p) for p in [*figures, out / "results.md", out / "results.json"]]
     table = markdown_table(report)

@@ -59,7 +59,8 @@ def test_quick_run_writes_the_documented_json_table_and_figures(quick_run: Path)
     report = json.loads((quick_run / "results.json").read_text())
     assert report["experiment"] == "paper2" and report["seed"] == 3 and report["trials"] == 2
     assert list(report["conditions"]) == list(CONDITIONS)
-    assert len(report["checkpoint_sha256"]) == 64
+    # the shipped default is recorded relative to the repository, the same on every clone
+    assert report["checkpoint"] == "models/ddmp.pt" and len(report["checkpoint_sha256"]) == 64
     for name, entry in report["conditions"].items():
         assert entry["description"] and entry["closed_loop"] == (
             name in ("closed_loop", "hand_in_image", "hand_drag")
