@@ -2,8 +2,8 @@
 
 - ``ik_tick_us``: median wall time of one sample of the placo tracker (all its
   QP steps, up to 8, until the tool is within 0.1 mm and 2 mrad of the target),
-  its table clearance rows included (about 8 us a sample to find that no idle-arm
-  frame needs one, as on this wipe; pink has no such rows).
+  its table clearance rows included (finding that no idle-arm frame needs one, as on
+  this wipe, took 22 us of a 103 us sample on 2026-12-22; pink has no such rows).
 - ``pink_tick_us``: the same sample with pink 4.4 and DAQP on the same task
   (tool position, palm-down orientation re-aimed every step, weak posture),
   iterated to the same tolerance with the same bound on steps, with pink's

@@ -219,7 +219,7 @@ class TrainConfig:
             anchor map learns to find the dirt. The loss columns of ``metrics.csv`` include the
             term. On the tests' synthetic stains the anchor then finds them; on the shipped
             wipe set it settled on the table's corner and edges (benchmarks/experiments/HISTORY.md,
-            "Also tried").
+            the `small-anchored` network).
         coverage_weight: GMM: gain of the coverage term added to eq. 7 for the demos of
             ``coverage_tasks``, the mean over the demonstrated points of their squared distance
             to the nearest planned point over (1 cm)^2 (:func:`coverage_loss`); 0 (default):
