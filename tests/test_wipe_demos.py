@@ -373,6 +373,10 @@ def test_worker_processes_make_the_same_followups_with_the_planner_they_load_fro
     settings = WipeDemoSettings(calibration_views=1, followup_fraction=1.0, followup_planner="fixed path")
     planner = _RecordingPlanner(np.column_stack([np.linspace(-0.40, -0.25, 200), np.full(200, 0.1)]))
     sets = {}
+    # the pickled planner's folder is removed afterwards; counted against what was there before, as a
+    # process killed earlier on this machine (SIGKILL) leaves its folder behind
+    temporary = Path(tempfile.gettempdir())
+    before = set(temporary.glob("tableclean-workers-*/followup_planner.pickle"))
     for workers in (1, 2):
         path = tmp_path / f"w{workers}.h5"
         generate_wipe_dataset(
@@ -380,4 +384,4 @@ def test_worker_processes_make_the_same_followups_with_the_planner_they_load_fro
         )
         sets[workers] = DemoDataset(path, WipeDemo).checksum
     assert sets[1] == sets[2]
-    assert not list(Path(tempfile.gettempdir()).glob("tableclean-workers-*/followup_planner.pickle"))
+    assert set(temporary.glob("tableclean-workers-*/followup_planner.pickle")) <= before
