@@ -25,7 +25,10 @@ color", with additive noise (paper 1, I): 659 demos became 13,839, a factor of 2
    grown by a pixel. Off-table pixels far from the table colour count as dirt
    then and are kept; pass a mask to replace them too;
 3. the illumination: a gain and a per-channel tint multiply the image;
-4. additive Gaussian noise.
+4. optionally (``blur_sigma_max`` > 0, not in paper 1) a Gaussian blur of random width:
+   the virtual view of a lower table is upsampled more from the camera image, so it is
+   softer than the recording height's;
+5. additive Gaussian noise.
 
 Paper 2 (III-A.2), sweep sets. The marker is covered by a patch of table colour
 (Fig. 5a, :func:`cover_marker`); an object image is inserted at a random position
@@ -43,6 +46,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field, replace
 from typing import Any, Literal, NamedTuple
 
+import cv2
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -293,6 +297,9 @@ class WipeAugmentationConfig:
         perlin_octaves: octaves of the fractal noise.
         noise_sigma_max: largest standard deviation of the additive noise [0-255 levels];
             drawn uniformly in [0, max] per variant (the noise is triangular, not Gaussian).
+        blur_sigma_max: largest standard deviation of the Gaussian blur [px], drawn uniformly
+            in [0, max] per variant; 0 (the default, as paper 1) draws nothing and blurs
+            nothing, so the variants are those of a config without it.
         dirt: the colour rule of :func:`dirt_mask` when the caller gives no mask.
     """
 
@@ -308,6 +315,7 @@ class WipeAugmentationConfig:
     perlin_cells: int = 3
     perlin_octaves: int = 4
     noise_sigma_max: float = 6.0
+    blur_sigma_max: float = 0.0
     dirt: DirtMaskConfig = field(default_factory=DirtMaskConfig)
 
     def __post_init__(self) -> None:
@@ -326,6 +334,8 @@ class WipeAugmentationConfig:
             raise LearningInputError("perlin_cells, perlin_octaves >= 1 and edge_margin_px >= 0 expected.")
         if not 0.0 <= self.noise_sigma_max <= 255.0:
             raise LearningInputError(f"noise_sigma_max: expected [0, 255], got {self.noise_sigma_max}.")
+        if not 0.0 <= self.blur_sigma_max <= 5.0:  # also refuses NaN
+            raise LearningInputError(f"blur_sigma_max: expected [0, 5] px, got {self.blur_sigma_max}.")
 
 
 Background = Literal["table", "uniform", "perlin"]
@@ -341,6 +351,7 @@ class WipeAugmentationParams(NamedTuple):
         tint: (3,) per-channel factors [-].
         background: ``"table"`` (kept), ``"uniform"`` or ``"perlin"``.
         noise_sigma: standard deviation of the additive noise [levels].
+        blur_sigma: standard deviation of the Gaussian blur [px]; 0: none.
     """
 
     variant: int
@@ -349,6 +360,7 @@ class WipeAugmentationParams(NamedTuple):
     tint: tuple[float, float, float]
     background: Background
     noise_sigma: float
+    blur_sigma: float = 0.0
 
 
 class AugmentedWipe(NamedTuple):
@@ -433,7 +445,10 @@ class WipeAugmenter:
             else "table"
         )
         sigma = float(rng.uniform(0.0, cfg.noise_sigma_max))
-        params = WipeAugmentationParams(variant, shift, gain, (tint[0], tint[1], tint[2]), background, sigma)
+        blur = float(rng.uniform(0.0, cfg.blur_sigma_max)) if cfg.blur_sigma_max > 0.0 else 0.0
+        params = WipeAugmentationParams(
+            variant, shift, gain, (tint[0], tint[1], tint[2]), background, sigma, blur
+        )
 
         pixels = shift_image(source, shift).astype(np.float32)
         if background != "table":
@@ -451,6 +466,10 @@ class WipeAugmenter:
                 fill = (low + (high - low) * noise[:, :, None]).astype(np.float32)
             pixels = np.where(keep[:, :, None], pixels, fill)
         pixels *= np.float32(gain) * np.asarray(tint, dtype=np.float32)
+        if blur > 0.0:  # before the sensor's noise, as the view's softness is the scene's
+            pixels = np.asarray(
+                cv2.GaussianBlur(pixels, (0, 0), blur, borderType=cv2.BORDER_REPLICATE), dtype=np.float32
+            )
         if sigma > 0.0:
             # Zero mean, standard deviation sigma: the sum of two uniforms (triangular), which
             # is ten times cheaper to draw than Gaussian samples and looks the same in 8 bits.

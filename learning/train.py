@@ -235,6 +235,8 @@ class TrainConfig:
         augment_max_shift_m: the augmentation's largest shift (x, y) [m]; None: the augmenter's
             default (``WipeAugmentationConfig.max_shift_m``); (0, 0) keeps the dirt where the
             camera saw it.
+        augment_blur_max_px: the augmentation's largest Gaussian blur [px]
+            (``WipeAugmentationConfig.blur_sigma_max``); 0 (default): none, as paper 1.
         seed: seed of everything random.
         device: ``"cpu"``, ``"cuda"`` or ``"auto"`` (CUDA when available).
         threads: torch CPU threads; None: all cores, shared among the local ranks.
@@ -263,6 +265,7 @@ class TrainConfig:
     dropout: float | None = None
     augment_factor: int = 1
     augment_max_shift_m: tuple[float, float] | None = None
+    augment_blur_max_px: float = 0.0
     seed: int = 0
     device: str = "cpu"
     threads: int | None = None
@@ -322,6 +325,10 @@ class TrainConfig:
             raise LearningInputError(f"device: expected 'cpu', 'cuda' or 'auto', got {self.device!r}.")
         if self.device == "cuda" and not torch.cuda.is_available():
             raise LearningInputError("device: 'cuda' asked for, but torch sees no CUDA device; use 'cpu'.")
+        if not (math.isfinite(self.augment_blur_max_px) and 0.0 <= self.augment_blur_max_px <= 5.0):
+            raise LearningInputError(
+                f"augment_blur_max_px: expected 0 to 5 px (0: no blur), got {self.augment_blur_max_px}."
+            )
         if self.augment_max_shift_m is not None:
             shift = tuple(float(m) for m in self.augment_max_shift_m)
             if len(shift) != 2:
@@ -333,7 +340,9 @@ class TrainConfig:
 
     def augmentation(self) -> WipeAugmentationConfig:
         """The GMM augmentation's settings."""
-        config = WipeAugmentationConfig(factor=self.augment_factor, seed=self.seed)
+        config = WipeAugmentationConfig(
+            factor=self.augment_factor, seed=self.seed, blur_sigma_max=float(self.augment_blur_max_px)
+        )
         if self.augment_max_shift_m is None:
             return config
         x, y = self.augment_max_shift_m
@@ -1186,6 +1195,14 @@ def add_train_arguments(parser: argparse.ArgumentParser) -> None:
         metavar=("X", "Y"),
         help="GMM augmentation: largest shift in x and y [m] (default 0.08 0.12)",
     )
+    parser.add_argument(
+        "--augment-blur-max",
+        type=float,
+        default=0.0,
+        metavar="PX",
+        help="GMM augmentation: largest Gaussian blur, sigma drawn in [0, PX] px per variant "
+        "(default 0, none, as paper 1)",
+    )
     parser.add_argument("--seed", type=int, default=0, help="seed of everything random (default 0)")
     parser.add_argument("--device", choices=("cpu", "cuda", "auto"), default="cpu", help="default cpu")
     parser.add_argument("--threads", type=int, help="torch CPU threads (default: all, shared by local ranks)")
@@ -1219,6 +1236,7 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         dropout=args.dropout,
         augment_factor=args.augment,
         augment_max_shift_m=tuple(args.augment_max_shift) if args.augment_max_shift else None,
+        augment_blur_max_px=args.augment_blur_max,
         seed=args.seed,
         device=args.device,
         threads=args.threads,

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -186,6 +187,45 @@ def test_additive_noise_has_the_drawn_standard_deviation() -> None:
     assert abs(residual.std() - result.params.noise_sigma) < 0.05 * result.params.noise_sigma + 0.3
 
 
+def test_blur_softens_the_stain_and_leaves_the_other_draws_alone() -> None:
+    image, path, _ = stained_pair()  # the table kept: no fill is drawn after the blur
+    sharp_config = WipeAugmentationConfig(
+        seed=3, noise_sigma_max=0.0, uniform_probability=0.0, perlin_probability=0.0
+    )
+    sharp = WipeAugmenter(sharp_config)
+    blurred = WipeAugmenter(replace(sharp_config, blur_sigma_max=1.5))
+    for index in range(1, 8):
+        a, b = sharp.augment(image, path, index), blurred.augment(image, path, index)
+        assert a.params.blur_sigma == 0.0
+        assert 0.0 < b.params.blur_sigma <= 1.5
+        assert a.params._replace(blur_sigma=0.0) == b.params._replace(blur_sigma=0.0)
+        np.testing.assert_array_equal(a.trajectory, b.trajectory)
+        # the edges spread: the energy of the vertical steps falls, to under 0.7 of it from
+        # 0.4 px on (a blur under 0.3 px rounds away in 8 bits)
+        edge = (np.diff(a.image.astype(float), axis=0) ** 2).sum()
+        softer = (np.diff(b.image.astype(float), axis=0) ** 2).sum()
+        assert softer < 0.7 * edge if b.params.blur_sigma > 0.4 else softer <= edge
+        if b.params.blur_sigma > 1.0:
+            assert b.image.min() > a.image.min()  # the 5 x 5 blob's darkest pixel lightens
+
+
+def test_blur_off_is_the_augmentation_without_it() -> None:
+    image, path, _ = stained_pair()
+    default, off = (
+        WipeAugmenter(WipeAugmentationConfig(seed=2)),
+        WipeAugmenter(WipeAugmentationConfig(seed=2, blur_sigma_max=0.0)),
+    )
+    with_blur = WipeAugmenter(WipeAugmentationConfig(seed=2, blur_sigma_max=1.0))
+    for index in range(1, 6):
+        np.testing.assert_array_equal(
+            default.augment(image, path, index).image, off.augment(image, path, index).image
+        )
+        # the blur is drawn after the variant's other parameters, which stay as they were
+        assert (
+            default.augment(image, path, index).params[:6] == with_blur.augment(image, path, index).params[:6]
+        )
+
+
 def test_dirt_mask_finds_the_stain_and_ignores_the_table_grain() -> None:
     rng = np.random.default_rng(0)
     image = np.clip(np.asarray(TABLE_RGB) + rng.integers(-10, 11, (240, 320, 3)), 0, 255).astype(np.uint8)
@@ -246,6 +286,9 @@ def test_bad_configs_and_inputs_are_refused() -> None:
         WipeAugmentationConfig(uniform_probability=0.7, perlin_probability=0.7)
     with pytest.raises(LearningInputError, match="gain_range"):
         WipeAugmentationConfig(gain_range=(1.2, 0.8))
+    for blur in (-0.5, float("nan"), 6.0):
+        with pytest.raises(LearningInputError, match="blur_sigma_max"):
+            WipeAugmentationConfig(blur_sigma_max=blur)
     image, path, _ = stained_pair()
     with pytest.raises(LearningInputError, match="image"):
         WipeAugmenter().augment(image.astype(np.float32), path, 1)

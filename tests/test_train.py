@@ -542,3 +542,11 @@ def test_the_augmentation_shift_can_be_narrowed_or_turned_off() -> None:
         TrainConfig(augment_max_shift_m=(-0.1, 0.1))
     with pytest.raises(LearningInputError, match=r"got \(nan, 0.0\)"):  # in the order given
         TrainConfig(augment_max_shift_m=(float("nan"), 0.0))
+
+
+def test_the_augmentation_blur_is_off_by_default_and_checked() -> None:
+    assert TrainConfig(augment_factor=3).augmentation().blur_sigma_max == 0.0
+    assert TrainConfig(augment_factor=3, augment_blur_max_px=1.2).augmentation().blur_sigma_max == 1.2
+    for blur in (-1.0, float("nan"), 7.0):
+        with pytest.raises(LearningInputError, match="augment_blur_max_px"):
+            TrainConfig(augment_blur_max_px=blur)
