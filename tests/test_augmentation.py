@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import replace
 from pathlib import Path
 
@@ -209,21 +210,27 @@ def test_blur_softens_the_stain_and_leaves_the_other_draws_alone() -> None:
             assert b.image.min() > a.image.min()  # the 5 x 5 blob's darkest pixel lightens
 
 
+#: sha256 of variants 1-21 (images, then trajectories) of ``stained_pair`` at epoch 1 with
+#: ``WipeAugmentationConfig(seed=2, perlin_probability=0.0)``, made by the augmenter before
+#: it had the blur (commit 169d144); no Perlin background, whose float32 sin and cos may round
+#: differently on another CPU.
+VARIANTS_BEFORE_THE_BLUR = "9b9620356d05be8733d0c1c794b600d5041782e58015cf3cfbdaa34705feea55"
+
+
 def test_blur_off_is_the_augmentation_without_it() -> None:
     image, path, _ = stained_pair()
-    default, off = (
-        WipeAugmenter(WipeAugmentationConfig(seed=2)),
-        WipeAugmenter(WipeAugmentationConfig(seed=2, blur_sigma_max=0.0)),
-    )
-    with_blur = WipeAugmenter(WipeAugmentationConfig(seed=2, blur_sigma_max=1.0))
+    config = WipeAugmentationConfig(seed=2, perlin_probability=0.0)
+    digest = hashlib.sha256()
+    for index in range(1, 22):
+        variant = WipeAugmenter(config).augment(image, path, index, epoch=1)
+        digest.update(variant.image.tobytes())
+        digest.update(variant.trajectory.tobytes())
+    assert digest.hexdigest() == VARIANTS_BEFORE_THE_BLUR
+    # with it, the blur is drawn after the variant's other parameters, which stay as they were
+    blurred = WipeAugmenter(replace(config, blur_sigma_max=1.0))
     for index in range(1, 6):
-        np.testing.assert_array_equal(
-            default.augment(image, path, index).image, off.augment(image, path, index).image
-        )
-        # the blur is drawn after the variant's other parameters, which stay as they were
-        assert (
-            default.augment(image, path, index).params[:6] == with_blur.augment(image, path, index).params[:6]
-        )
+        params = WipeAugmenter(config).augment(image, path, index).params
+        assert blurred.augment(image, path, index).params[:6] == params[:6]
 
 
 def test_dirt_mask_finds_the_stain_and_ignores_the_table_grain() -> None:
