@@ -152,6 +152,16 @@ def _fraction(text: str) -> float:
     return value
 
 
+def _variability(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number in [0, 3]; got {text!r}") from None
+    if not 0.0 <= value <= 3.0:  # also refuses NaN
+        raise argparse.ArgumentTypeError(f"expected a number in [0, 3]; got {value}")
+    return value
+
+
 def _parse_q_deg(text: str, robot: RobotModel) -> np.ndarray:
     try:
         values = [float(v) for v in text.replace(",", " ").split()]
@@ -335,6 +345,7 @@ def _generate(args: argparse.Namespace) -> int:
                 arm=args.arm,
                 table_height=args.table_height,
                 teacher=TeacherConfig(
+                    variability=args.teacher_variability,
                     reverse_probability=args.reverse_probability,
                     lentil_strokes=args.lentil_strokes,
                     lentil_shortfall=args.lentil_shortfall,
@@ -759,6 +770,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="a GMM checkpoint whose own paths make the follow-ups' earlier passes, with no offset: the "
         "teacher then demonstrates on the tables that planner leaves (DAgger); default: the teacher's "
         "path moved at random",
+    )
+    gen.add_argument(
+        "--teacher-variability",
+        type=_variability,
+        default=TeacherConfig().variability,
+        metavar="V",
+        help="scale of every random choice of the wipe teacher, in [0, 3] (default 1: human-like; "
+        "0: the nominal demonstration, the scripted baseline's own rules)",
     )
     gen.add_argument(
         "--reverse-probability",

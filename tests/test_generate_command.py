@@ -8,6 +8,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from tableclean.cleaning_pipeline import DEFAULT_GMM_CHECKPOINT, SHIPPED_MODELS, load_gmm_planner
@@ -87,6 +88,26 @@ def test_generate_with_followups_a_habitual_teacher_and_table_only_images_record
     assert "settings" in capsys.readouterr().err
 
 
+def test_generate_with_a_teacher_variability_records_it_and_varies_the_demos_by_it(tmp_path: Path) -> None:
+    args = ["generate", "--task", "wipe-marker", "--count", "2", "--workers", "1", "--no-progress"]
+    paths = {v: tmp_path / f"v{v}.h5" for v in ("0", "1", "2")}
+    for value, out in paths.items():
+        assert main([*args, "--out", str(out), "--teacher-variability", value]) == 0
+    spread = {}
+    for value, out in paths.items():
+        with DemoDataset(out, WipeDemo) as dataset:
+            assert dataset.settings["teacher"]["variability"] == float(value)
+            demos = list(dataset)
+        spread[value] = demos
+    # the same scenes (the same seed), demonstrated with more of the teacher's randomness
+    for a, b in zip(spread["0"], spread["1"], strict=True):
+        np.testing.assert_array_equal(a.virtual_image, b.virtual_image)
+    jitter = {
+        v: np.mean([np.abs(np.diff(d.trajectory, n=2, axis=0)).mean() for d in spread[v]]) for v in spread
+    }
+    assert jitter["0"] < jitter["1"] < jitter["2"]
+
+
 def test_generate_with_a_followup_planner_records_it_and_starts_from_the_tables_it_leaves(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -149,6 +170,8 @@ def test_generate_sweep_writes_a_sweep_set(tmp_path: Path, capsys: pytest.Captur
         ["--followups", "half"],
         ["--followup-passes", "5"],
         ["--reverse-probability", "-0.1"],
+        ["--teacher-variability", "3.5"],
+        ["--teacher-variability", "nan"],
     ],
 )
 def test_bad_generate_options_are_rejected_by_the_parser(
