@@ -93,19 +93,19 @@ def test_generate_with_a_teacher_variability_records_it_and_varies_the_demos_by_
     paths = {v: tmp_path / f"v{v}.h5" for v in ("0", "1", "2")}
     for value, out in paths.items():
         assert main([*args, "--out", str(out), "--teacher-variability", value]) == 0
-    spread = {}
+    demos_at = {}
     for value, out in paths.items():
         with DemoDataset(out, WipeDemo) as dataset:
             assert dataset.settings["teacher"]["variability"] == float(value)
-            demos = list(dataset)
-        spread[value] = demos
+            demos_at[value] = list(dataset)
     # the same scenes (the same seed), demonstrated with more of the teacher's randomness
-    for a, b in zip(spread["0"], spread["1"], strict=True):
+    for a, b in zip(demos_at["0"], demos_at["1"], strict=True):
         np.testing.assert_array_equal(a.virtual_image, b.virtual_image)
-    jitter = {
-        v: np.mean([np.abs(np.diff(d.trajectory, n=2, axis=0)).mean() for d in spread[v]]) for v in spread
+    roughness = {  # mean |second difference| of the hand's path [m]: its jitter and speed changes
+        v: np.mean([np.abs(np.diff(d.trajectory, n=2, axis=0)).mean() for d in demos])
+        for v, demos in demos_at.items()
     }
-    assert jitter["0"] < jitter["1"] < jitter["2"]
+    assert roughness["0"] < roughness["1"] < roughness["2"]
 
 
 def test_generate_with_a_followup_planner_records_it_and_starts_from_the_tables_it_leaves(
