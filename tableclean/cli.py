@@ -142,24 +142,22 @@ def _at_least(minimum: int) -> Callable[[str], int]:
     return parse
 
 
-def _fraction(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number in [0, 1]; got {text!r}") from None
-    if not 0.0 <= value <= 1.0:
-        raise argparse.ArgumentTypeError(f"expected a number in [0, 1]; got {value}")
-    return value
+def _number_in(low: float, high: float) -> Callable[[str], float]:
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"expected a number in [{low:g}, {high:g}]; got {text!r}"
+            ) from None
+        if not low <= value <= high:  # also refuses NaN
+            raise argparse.ArgumentTypeError(f"expected a number in [{low:g}, {high:g}]; got {value}")
+        return value
+
+    return parse
 
 
-def _variability(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number in [0, 3]; got {text!r}") from None
-    if not 0.0 <= value <= 3.0:  # also refuses NaN
-        raise argparse.ArgumentTypeError(f"expected a number in [0, 3]; got {value}")
-    return value
+_fraction = _number_in(0.0, 1.0)
 
 
 def _parse_q_deg(text: str, robot: RobotModel) -> np.ndarray:
@@ -773,7 +771,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     gen.add_argument(
         "--teacher-variability",
-        type=_variability,
+        type=_number_in(0.0, 3.0),
         default=TeacherConfig().variability,
         metavar="V",
         help="scale of every random choice of the wipe teacher, in [0, 3] (default 1: human-like; "
