@@ -38,6 +38,13 @@ The architectures share the head:
   trunk's coarse grid it lies. The anchor map starts at zero, so the untrained anchor is the
   image's middle (:data:`UNTRAINED_ANCHOR_M`) and the EM bias is made relative to it.
 
+With ``hypotheses`` H > 1 (:attr:`GmmPlannerConfig.hypotheses`), the last layer gives H sets of
+the 45 outputs and H scores (multiple-hypothesis prediction, Rupprecht et al. 2017), and the
+planner plans with the top-scored set (:meth:`GmmNetwork.best`). A drag whose demonstrations
+start at one of several stragglers is then drawn by one set near one of those starts, rather
+than by one GMR mean between them; ``tableclean train`` trains the sets by relaxed
+winner-take-all (``train.py``, :func:`~tableclean.learning.train.hypothesis_weights`).
+
 The output bias is set from an EM fit of the training trajectories' (t, x, y) points
 (:meth:`GmmNetwork.init_output_bias`), and the output weights start small, so the untrained
 network already plans the mean motion of the training set.
@@ -84,6 +91,8 @@ SUPPORT_MIN_FRACTION = 0.5
 #: Architectures of :class:`GmmNetwork`.
 GmmArch = Literal["small", "small-coords", "small-keypoints", "small-anchored", "alexnet"]
 GMM_ARCHS: tuple[str, ...] = ("small", "small-coords", "small-keypoints", "small-anchored", "alexnet")
+#: The most sets of GMM outputs a network may give (:attr:`GmmPlannerConfig.hypotheses`).
+MAX_HYPOTHESES = 16
 #: Keypoints of ``small-keypoints``: soft-argmax maps, each giving one (row, column).
 GMM_KEYPOINTS = 32
 #: Virtual pixels per cell of the first convolution's 30 x 40 map (2 x 2 averaging, stride 4).
@@ -110,6 +119,8 @@ class GmmPlannerConfig:
             0.5 for ``alexnet`` (paper 1, III-C) and 0.0 for ``small``.
         output_weight_std: standard deviation of the initial output weights; small, so the
             bias (the EM fit) dominates at the start.
+        hypotheses: H, the sets of GMM outputs the last layer gives (1 to 16); with H > 1 it
+            also gives H scores, and the top-scored set plans. 1 (default): paper 1's one set.
     """
 
     arch: GmmArch = "small"
@@ -117,6 +128,7 @@ class GmmPlannerConfig:
     n_points: int = GMM_TRAJECTORY_POINTS
     dropout: float | None = None
     output_weight_std: float = 1e-3
+    hypotheses: int = 1
 
     def __post_init__(self) -> None:
         if self.arch not in GMM_ARCHS:
@@ -129,6 +141,12 @@ class GmmPlannerConfig:
             raise LearningInputError(f"dropout: expected a probability in [0, 1), got {self.dropout}.")
         if not 0.0 <= self.output_weight_std < 1.0:
             raise LearningInputError(f"output_weight_std: expected [0, 1), got {self.output_weight_std}.")
+        if isinstance(self.hypotheses, bool) or not isinstance(self.hypotheses, int):
+            raise LearningInputError(f"hypotheses: expected an integer from 1 to 16, got {self.hypotheses!r}")
+        if not 1 <= self.hypotheses <= MAX_HYPOTHESES:
+            raise LearningInputError(
+                f"hypotheses: expected 1 to {MAX_HYPOTHESES} sets of GMM outputs, got {self.hypotheses}."
+            )
 
     @property
     def dropout_p(self) -> float:
@@ -196,6 +214,9 @@ def _features(arch: str) -> tuple[nn.Sequential, int]:
 class GmmNetwork(nn.Module):
     """The CNN of paper 1: (B, 3, 240, 320) float32 RGB in [0, 1] -> (B, 45) GMM outputs.
 
+    With ``config.hypotheses`` H > 1, :meth:`forward` gives the packed (B, 46 H) outputs, H sets
+    of 45 and then H scores; :meth:`best` picks the top-scored set.
+
     Args:
         config: the architecture.
     """
@@ -238,7 +259,7 @@ class GmmNetwork(nn.Module):
             nn.Linear(flat, latent),
             nn.ReLU(inplace=True),
             nn.Dropout(config.dropout_p),
-            nn.Linear(latent, self.parameterisation.n_outputs),
+            nn.Linear(latent, self.n_packed),
         )
         output = self.output_layer
         nn.init.normal_(output.weight, std=config.output_weight_std)
@@ -250,8 +271,14 @@ class GmmNetwork(nn.Module):
         self.register_buffer("coordinates", torch.stack(grid)[None], persistent=False)  # (1, 2, rows, cols)
 
     @property
+    def n_packed(self) -> int:
+        """Width of :meth:`forward`'s outputs: 45 for one set; 45 H and H scores for H > 1."""
+        h = self.config.hypotheses
+        return self.parameterisation.n_outputs * h + (h if h > 1 else 0)
+
+    @property
     def output_layer(self) -> nn.Linear:
-        """The last fully connected layer (45 outputs)."""
+        """The last fully connected layer (:attr:`n_packed` outputs)."""
         layer = self.head[-1]
         if not isinstance(layer, nn.Linear):
             raise TypeError("the head must end in nn.Linear")
@@ -275,7 +302,10 @@ class GmmNetwork(nn.Module):
         return images * 2.0 - 1.0
 
     def forward(self, prepared: torch.Tensor) -> torch.Tensor:
-        """Prepared inputs (B, *input_shape) -> (B, 45) outputs (float32, also under autocast).
+        """Prepared inputs (B, *input_shape) -> (B, :attr:`n_packed`) outputs (float32, also under autocast).
+
+        One set: the 45 GMM outputs. H > 1 sets: H x 45 outputs, then H scores; :meth:`split`
+        unpacks them and :meth:`best` picks the top-scored set.
 
         ``small-coords`` appends the coordinate channels here, after any augmentation, so
         they give the position in the image the network is shown.
@@ -288,9 +318,76 @@ class GmmNetwork(nn.Module):
         first = self.features[:2](prepared)  # the first convolution and its ReLU: (B, 16, 30, 40)
         if self.anchor_map is not None:
             outputs = self.head(self.features[2:](first)).float()
-            return outputs + self._mean_offsets(self._anchor(first))
+            return outputs + self._packed(self._mean_offsets(self._anchor(first)))
         points = self._keypoints(first).flatten(1).to(first.dtype)
         return self.head(torch.cat([self.features[2:](first).flatten(1), points], dim=1)).float()
+
+    def split(self, packed: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """(B, :attr:`n_packed`) outputs -> (B, H, 45) sets and (B, H) scores (None for one set)."""
+        h, n = self.config.hypotheses, self.parameterisation.n_outputs
+        if packed.ndim != 2 or packed.shape[1] != self.n_packed:
+            raise LearningInputError(f"outputs: expected (B, {self.n_packed}), got {tuple(packed.shape)}.")
+        sets = packed[:, : h * n].reshape(-1, h, n)
+        return sets, (packed[:, h * n :] if h > 1 else None)
+
+    def best(self, packed: torch.Tensor) -> torch.Tensor:
+        """(B, :attr:`n_packed`) outputs -> (B, 45): the top-scored set (the only one for H = 1)."""
+        sets, scores = self.split(packed)
+        if scores is None:
+            return sets[:, 0]
+        return sets[torch.arange(sets.shape[0], device=sets.device), scores.argmax(dim=1)]
+
+    def _packed(self, per_set: torch.Tensor) -> torch.Tensor:
+        """(B, 45) added to every set -> (B, :attr:`n_packed`), 0 on the scores."""
+        h = self.config.hypotheses
+        if h == 1:
+            return per_set
+        return torch.cat([per_set.repeat(1, h), per_set.new_zeros(per_set.shape[0], h)], dim=1)
+
+    @torch.no_grad()
+    def spread_single(self, state: dict[str, torch.Tensor], noise: float, seed: int = 0) -> None:
+        """Load a one-set network's weights into every set, for fine-tuning with H sets.
+
+        Every layer but the last is loaded as it is. The last layer's weights and bias are
+        copied into each of the H sets; sets 1 to H - 1 get N(0, (``noise`` s)^2) added to
+        their weights, s the standard deviation of the copied weights, so relaxed
+        winner-take-all can tell them apart; the scores start at 0 (all sets alike).
+
+        Args:
+            state: the ``state_dict`` of a :class:`GmmNetwork` of the same architecture with
+                one set (a checkpoint's ``model``).
+            noise: the weights' noise in units of s (0: H identical sets).
+            seed: the noise's random state.
+
+        Raises:
+            LearningInputError: a state of another architecture or width, or a negative noise.
+        """
+        if not (np.isfinite(noise) and noise >= 0.0):
+            raise LearningInputError(f"noise: expected >= 0 standard deviations, got {noise!r}.")
+        n, h = self.parameterisation.n_outputs, self.config.hypotheses
+        prefix = f"head.{len(self.head) - 1}."
+        weight, bias = state.get(prefix + "weight"), state.get(prefix + "bias")
+        layer = self.output_layer
+        if weight is None or bias is None or tuple(weight.shape) != (n, layer.in_features):
+            shape = None if weight is None else tuple(weight.shape)
+            raise LearningInputError(
+                f"state: expected a one-set {self.config.arch} network (last layer ({n}, "
+                f"{layer.in_features})), got {shape}; give a checkpoint trained with hypotheses 1."
+            )
+        rest = {key: value for key, value in state.items() if not key.startswith(prefix)}
+        missing, unexpected = self.load_state_dict(rest, strict=False)
+        if unexpected or set(missing) != {prefix + "weight", prefix + "bias"}:
+            raise LearningInputError(
+                f"state: not a {self.config.arch} network (missing {missing}, unexpected {unexpected})."
+            )
+        generator = torch.Generator().manual_seed(seed)
+        spread = noise * float(weight.std())
+        for k in range(h):
+            shift = torch.randn(weight.shape, generator=generator) * spread if k else 0.0
+            layer.weight[k * n : (k + 1) * n] = weight + shift
+            layer.bias[k * n : (k + 1) * n] = bias
+        layer.weight[h * n :] = 0.0
+        layer.bias[h * n :] = 0.0
 
     def anchor(self, prepared: torch.Tensor) -> torch.Tensor:
         """``small-anchored``: prepared inputs (B, 3, 120, 160) -> (B, 2) anchors (x, y) in frame O [m].
@@ -361,7 +458,7 @@ class GmmNetwork(nn.Module):
             seed: EM's random state.
 
         Returns:
-            (45,) the bias set.
+            (45,) the bias set (of every set; the scores' bias is 0).
 
         Raises:
             LearningInputError: trajectories of the wrong shape or not finite.
@@ -395,7 +492,7 @@ class GmmNetwork(nn.Module):
         if self.config.anchored:  # the untrained anchor is the middle of the image
             means[:, 1:] -= UNTRAINED_ANCHOR_M
         bias = self.parameterisation.to_outputs(means, covariances[order])
-        self.output_layer.bias.copy_(torch.as_tensor(bias, dtype=torch.float32))
+        self.output_layer.bias.copy_(self._packed(torch.as_tensor(bias, dtype=torch.float32)[None])[0])
         return bias
 
 
@@ -522,7 +619,7 @@ class GmmPlanner(Planner[GmmOutputs]):
         network = self.network
         if self._support_weights is not None:
             images = images * self._support_weights.to(images.dtype)
-        outputs = network(network.prepare(images))
+        outputs = network.best(network(network.prepare(images)))
         result = network.regress(outputs)
         gmm = network.parameterisation.to_gmm(outputs)
         covariances = gmm.scale_tril @ gmm.scale_tril.transpose(-1, -2)

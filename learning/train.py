@@ -7,6 +7,16 @@ factor-21 augmentation (:class:`WipeAugmenter`) and bf16 autocast on the CPU. Th
 starts from an EM fit of the training trajectories. ``small-anchored`` adds an anchor term to
 eq. 7 (``TrainConfig.anchor_weight``); ``coverage_weight`` adds the coverage term of
 :func:`~tableclean.learning.trajectory_loss.coverage_loss` for the demos of ``coverage_tasks``.
+``hypotheses`` H > 1 trains H sets of GMM outputs and H scores (``GmmPlannerConfig.hypotheses``)
+by relaxed winner-take-all (Rupprecht et al. 2017, :func:`hypothesis_weights`): each demo's
+loss is its best set's, weighted 1 - ``wta_epsilon``, plus ``wta_epsilon`` spread over the
+other sets of its pool, plus ``score_weight`` times the cross entropy of the scores against
+that best set. With the coverage term on, the demos of ``coverage_tasks`` have set 0 to
+themselves (it alone takes their loss, and their scores are trained toward it), and the
+other demos' pool is sets 1 to H - 1; otherwise every demo's pool is all H sets. Losses
+and MAE are those of the top-scored set. ``init_checkpoint`` starts such a run from a
+trained one-set GMM checkpoint (:meth:`GmmNetwork.spread_single`, ``hypothesis_noise``)
+rather than from EM.
 MAE is the mean over the 200 points and both coordinates of |mu(n) - T(n)| [m]; paper 1
 reports it in cm. Train metrics come from the training passes (augmented, dropout on); test
 metrics from an eval pass over the test split. ``test_mae_mean_m`` is the MAE of the mean
@@ -231,6 +241,17 @@ class TrainConfig:
             default: a wipe must pass over the ink) and ``"wipe-lentils"`` (a drag is
             judged by where it ends, which eq. 7 holds).
         dropout: GMM dropout on the fully connected layers; None: the architecture's default.
+        hypotheses: GMM: H, the sets of GMM outputs (``GmmPlannerConfig.hypotheses``); 1
+            (default): one, paper 1's planner. H > 1 trains by relaxed winner-take-all (module
+            docstring).
+        wta_epsilon: H > 1: the share of a demo's loss spread over the other sets of its pool
+            (Rupprecht et al.'s epsilon), in [0, 1).
+        score_weight: H > 1: gain of the scores' cross entropy against the best set.
+        init_checkpoint: GMM: a trained one-set GMM checkpoint of the same architecture to
+            start from (its weights in every set, :meth:`GmmNetwork.spread_single`), or None:
+            start from EM. The run's data set may be the checkpoint's own.
+        hypothesis_noise: with ``init_checkpoint`` and H > 1: the noise on sets 1 to H - 1's
+            copied weights, in standard deviations of those weights.
         augment_factor: GMM augmentation factor (21 in paper 1); 1 trains on the demos as stored.
         augment_max_shift_m: the augmentation's largest shift (x, y) [m]; None: the augmenter's
             default (``WipeAugmentationConfig.max_shift_m``); (0, 0) keeps the dirt where the
@@ -263,6 +284,11 @@ class TrainConfig:
     coverage_weight: float = 0.0
     coverage_tasks: tuple[str, ...] = ("wipe-marker",)
     dropout: float | None = None
+    hypotheses: int = 1
+    wta_epsilon: float = 0.05
+    score_weight: float = 1.0
+    init_checkpoint: str | None = None
+    hypothesis_noise: float = 0.3
     augment_factor: int = 1
     augment_max_shift_m: tuple[float, float] | None = None
     augment_blur_max_px: float = 0.0
@@ -315,6 +341,19 @@ class TrainConfig:
             raise LearningInputError(f"anchor_weight: expected >= 0, got {self.anchor_weight}.")
         if not (math.isfinite(self.coverage_weight) and self.coverage_weight >= 0):
             raise LearningInputError(f"coverage_weight: expected >= 0, got {self.coverage_weight}.")
+        if not (math.isfinite(self.wta_epsilon) and 0.0 <= self.wta_epsilon < 1.0):
+            raise LearningInputError(f"wta_epsilon: expected a share in [0, 1), got {self.wta_epsilon}.")
+        if not (math.isfinite(self.score_weight) and self.score_weight >= 0):
+            raise LearningInputError(f"score_weight: expected >= 0, got {self.score_weight}.")
+        if not (math.isfinite(self.hypothesis_noise) and self.hypothesis_noise >= 0):
+            raise LearningInputError(
+                f"hypothesis_noise: expected >= 0 standard deviations, got {self.hypothesis_noise}."
+            )
+        if self.init_checkpoint is not None and not Path(self.init_checkpoint).is_file():
+            raise LearningInputError(
+                f"init_checkpoint: no such file {self.init_checkpoint!r}; give a GMM checkpoint.pt "
+                "(for example models/gmm_small.pt), or leave it out to start from EM."
+            )
         object.__setattr__(self, "coverage_tasks", tuple(self.coverage_tasks))
         unknown = sorted(set(self.coverage_tasks) - set(WIPE_TASKS))
         if unknown or not self.coverage_tasks:
@@ -335,7 +374,7 @@ class TrainConfig:
                 raise LearningInputError(f"augment_max_shift_m: expected (x, y) [m], got {shift}.")
             object.__setattr__(self, "augment_max_shift_m", shift)
         if self.planner == "gmm":
-            GmmPlannerConfig(arch=self.arch, dropout=self.dropout)  # type: ignore[arg-type]
+            self.planner_config()
             self.augmentation()
 
     def augmentation(self) -> WipeAugmentationConfig:
@@ -385,7 +424,11 @@ class TrainConfig:
     def planner_config(self) -> GmmPlannerConfig | DdmpPlannerConfig:
         """The architecture config of the planner trained."""
         if self.planner == "gmm":
-            return GmmPlannerConfig(arch=self.arch, dropout=self.dropout)  # type: ignore[arg-type]
+            return GmmPlannerConfig(
+                arch=self.arch,  # type: ignore[arg-type]
+                dropout=self.dropout,
+                hypotheses=self.hypotheses,
+            )
         return DdmpPlannerConfig(learned_temperature=self.learned_temperature)
 
     def to_json(self) -> str:
@@ -638,6 +681,38 @@ def plot_curves(history: Sequence[dict[str, float]], path: Path, planner: str) -
 # --------------------------------------------------------------------------- the two planners
 
 
+def hypothesis_weights(
+    losses: torch.Tensor, dedicated: torch.Tensor | None, epsilon: float
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Relaxed winner-take-all weights of each demo's per-set losses (Rupprecht et al. 2017).
+
+    Args:
+        losses: (B, H) each demo's loss under each set, H >= 2.
+        dedicated: (B,) bool, the demos that have set 0 to themselves (its weight 1, the
+            others 0); the other demos' pool is then sets 1 to H - 1. None: every demo's pool
+            is all H sets.
+        epsilon: the share spread evenly over the pool's other sets.
+
+    Returns:
+        (B, H) weights, each row summing to 1, and (B,) the best set of each demo: the
+        lowest loss in its pool (0 for the dedicated demos).
+    """
+    batch, h = losses.shape
+    first = 0 if dedicated is None else 1
+    pool = h - first
+    best = losses[:, first:].argmin(dim=1) + first
+    rest = epsilon / (pool - 1) if pool > 1 else 0.0
+    weights = torch.full_like(losses, rest)
+    weights[:, :first] = 0.0
+    rows = torch.arange(batch, device=losses.device)
+    weights[rows, best] = 1.0 - epsilon if pool > 1 else 1.0
+    if dedicated is not None:
+        weights[dedicated] = 0.0
+        weights[dedicated, 0] = 1.0
+        best = torch.where(dedicated, torch.zeros_like(best), best)
+    return weights, best
+
+
 class _Task(abc.ABC):
     """What differs between the planners: data, network, optimised parameters, one step."""
 
@@ -696,6 +771,8 @@ class _GmmTask(_Task):
         test_view = WipeTorchDataset(dataset, "test")
 
         covered = np.isin(dataset.tasks(), config.coverage_tasks)  # (demos,) the coverage term's demos
+        #: whether the covered demos have set 0 to themselves (H > 1 with the coverage term on)
+        self.dedicated = planner_config.hypotheses > 1 and config.coverage_weight > 0.0 and covered.any()
 
         def transform_of(view: WipeTorchDataset) -> Callable[[Any], tuple[torch.Tensor, ...]]:
             factor = view.factor  # a sample's augmented index is demo * factor + variant
@@ -716,7 +793,9 @@ class _GmmTask(_Task):
         test_paths = np.stack(
             [dataset.read_fields(int(i), ("trajectory",))["trajectory"] for i in dataset.split("test")]
         )
-        if fresh:
+        if fresh and config.init_checkpoint is not None:
+            _start_from(network, config.init_checkpoint, config.hypothesis_noise, config.seed)
+        elif fresh:
             network.init_output_bias(train_paths, seed=config.seed)
         self.baseline_mae = float(np.abs(test_paths - train_paths.mean(axis=0)).mean())
         planner.input_support = input_support(
@@ -739,16 +818,30 @@ class _GmmTask(_Task):
         network = self.planner.network
         if not isinstance(network, GmmNetwork):
             raise TypeError("expected a GmmNetwork")
-        result = network.regress(outputs.float())
-        loss = trajectory_loss(targets, result.means, result.covariances, self.config.gamma).total
+        sets, scores = network.split(outputs.float())
+        count, h, n = sets.shape
+        result = network.regress(sets.reshape(count * h, n))
+        repeated = targets.repeat_interleave(h, dim=0)
+        loss = trajectory_loss(repeated, result.means, result.covariances, self.config.gamma).total
+        if self.config.coverage_weight > 0.0 and bool(covered.any()):
+            each = covered.repeat_interleave(h, dim=0)
+            coverage = torch.zeros_like(loss)  # the term for the covered demos only: (B, 200, 200) is dear
+            coverage[each] = coverage_loss(repeated[each], result.means[each])
+            loss = loss + self.config.coverage_weight * coverage
+        means = result.means.detach().reshape(count, h, *result.means.shape[1:])
+        if scores is None:
+            picked = means[:, 0]
+        else:
+            losses = loss.reshape(count, h)
+            dedicated = covered if self.dedicated else None
+            weights, best = hypothesis_weights(losses.detach(), dedicated, self.config.wta_epsilon)
+            ranking = nn.functional.cross_entropy(scores, best, reduction="none")
+            loss = (losses * weights).sum(dim=1) + self.config.score_weight * ranking
+            picked = means[torch.arange(count, device=means.device), scores.detach().argmax(dim=1)]
         if network.anchor_map is not None and self.config.anchor_weight > 0.0:
             miss = network.anchor(images) - targets.mean(dim=1)  # (B, 2) [m]
             loss = loss + self.config.anchor_weight * (miss / ANCHOR_SCALE_M).square().sum(dim=1)
-        if self.config.coverage_weight > 0.0 and bool(covered.any()):
-            coverage = torch.zeros_like(loss)  # the term for the covered demos only: (B, 200, 200) is dear
-            coverage[covered] = coverage_loss(targets[covered], result.means[covered])
-            loss = loss + self.config.coverage_weight * coverage
-        absolute = (result.means.detach() - targets).abs().mean(dim=(1, 2))
+        absolute = (picked - targets).abs().mean(dim=(1, 2))
         return loss.sum(), [float(absolute.sum())]
 
     def metric_names(self) -> tuple[str, ...]:
@@ -760,6 +853,27 @@ class _GmmTask(_Task):
     def checkpoint_fields(self) -> dict[str, Any]:
         support = self.planner.input_support if isinstance(self.planner, GmmPlanner) else None
         return {} if support is None else {"input_support": torch.from_numpy(support.copy())}
+
+
+def _start_from(network: GmmNetwork, path: str, noise: float, seed: int) -> None:
+    """Load the one-set GMM checkpoint at ``path`` into ``network``'s sets (``init_checkpoint``)."""
+    payload = read_checkpoint(path)
+    if payload.get("planner") != "gmm":
+        kind = payload.get("planner")
+        raise LearningInputError(f"init_checkpoint {path}: a {kind!r} checkpoint; give a GMM one.")
+    theirs = GmmPlannerConfig.from_json(payload["planner_config"])
+    ours = network.config
+    if (theirs.arch, theirs.n_components, theirs.n_points) != (ours.arch, ours.n_components, ours.n_points):
+        raise LearningInputError(
+            f"init_checkpoint {path}: a {theirs.arch} network with {theirs.n_components} components and "
+            f"{theirs.n_points} points, this run trains {ours.arch} with {ours.n_components} and "
+            f"{ours.n_points}; give --arch {theirs.arch} or another checkpoint."
+        )
+    if theirs.hypotheses != 1:
+        raise LearningInputError(
+            f"init_checkpoint {path}: has {theirs.hypotheses} sets of outputs; give a one-set checkpoint."
+        )
+    network.spread_single(payload["model"], noise, seed)
 
 
 class _DdmpTask(_Task):
@@ -1186,6 +1300,28 @@ def add_train_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--dropout", type=float, help="GMM dropout (default 0.5 alexnet, 0 small)")
     parser.add_argument(
+        "--hypotheses",
+        type=int,
+        default=1,
+        help="GMM: sets of GMM outputs, with scores, trained by relaxed winner-take-all (default 1)",
+    )
+    parser.add_argument(
+        "--wta-epsilon", type=float, default=0.05, help="GMM, H > 1: loss share of the other sets (0.05)"
+    )
+    parser.add_argument(
+        "--score-weight", type=float, default=1.0, help="GMM, H > 1: gain of the scores' cross entropy (1)"
+    )
+    parser.add_argument(
+        "--init-checkpoint",
+        help="GMM: start from this trained one-set GMM checkpoint (copied into every set) rather than EM",
+    )
+    parser.add_argument(
+        "--hypothesis-noise",
+        type=float,
+        default=0.3,
+        help="GMM, with --init-checkpoint: noise on sets 1..H-1's copied weights, in their std (default 0.3)",
+    )
+    parser.add_argument(
         "--augment", type=int, default=1, help="GMM augmentation factor (default 1, none; paper 1: 21)"
     )
     parser.add_argument(
@@ -1234,6 +1370,11 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         coverage_weight=args.coverage_weight,
         coverage_tasks=tuple(args.coverage_tasks),
         dropout=args.dropout,
+        hypotheses=args.hypotheses,
+        wta_epsilon=args.wta_epsilon,
+        score_weight=args.score_weight,
+        init_checkpoint=args.init_checkpoint,
+        hypothesis_noise=args.hypothesis_noise,
         augment_factor=args.augment,
         augment_max_shift_m=tuple(args.augment_max_shift) if args.augment_max_shift else None,
         augment_blur_max_px=args.augment_blur_max,

@@ -294,3 +294,63 @@ def test_the_planner_shows_its_network_only_the_pixels_of_its_support(tmp_path: 
         write_checkpoint(tmp_path / "bad.pt", {**payload, "input_support": torch.from_numpy(bad.copy())})
         with pytest.raises(CheckpointError, match="valid gmm planner"):
             load(tmp_path / "bad.pt")
+
+
+def test_several_sets_of_outputs_plan_with_the_top_scored_one() -> None:
+    torch.manual_seed(4)
+    network = GmmNetwork(GmmPlannerConfig(hypotheses=3))
+    assert network.n_packed == 3 * 45 + 3
+    bias = network.init_output_bias(paths(10))
+    layer = network.output_layer
+    torch.testing.assert_close(layer.bias[:135], torch.as_tensor(bias, dtype=torch.float32).repeat(3))
+    assert float(layer.bias.detach()[135:].abs().max()) == 0.0
+    with torch.no_grad():
+        layer.bias[45 + 9 : 45 + 12] += 0.05  # set 1: component 3's mean moved by 5 cm in x and y
+        layer.bias[137] = 5.0  # set 2 scores highest
+    network.eval()
+    prepared = network.prepare(torch.rand(2, 3, 240, 320))
+    packed = network(prepared)
+    sets, scores = network.split(packed)
+    assert sets.shape == (2, 3, 45) and scores is not None and scores.shape == (2, 3)
+    torch.testing.assert_close(network.best(packed), sets[:, 2])
+    planner = GmmPlanner(GmmPlannerConfig(hypotheses=3), network)
+    plan = planner.plan(np.full((240, 320, 3), 128, np.uint8))
+    assert plan.raw.outputs.shape == (45,)
+    with torch.no_grad():
+        layer.bias[137] = -5.0
+        layer.bias[136] = 5.0  # now set 1, whose path differs from sets 0 and 2
+    moved = planner.plan(np.full((240, 320, 3), 128, np.uint8))
+    assert float(np.abs(moved.trajectory - plan.trajectory).max()) > 0.01
+    with pytest.raises(LearningInputError, match="expected \\(B, 138\\)"):
+        network.split(packed[:, :45])
+
+
+def test_a_one_set_network_spreads_into_every_set_for_fine_tuning() -> None:
+    torch.manual_seed(5)
+    single = GmmNetwork(GmmPlannerConfig())
+    single.init_output_bias(paths(10))
+    with torch.no_grad():
+        single.output_layer.weight.normal_(std=0.01)
+    single.eval()
+    prepared = single.prepare(torch.rand(2, 3, 240, 320))
+    several = GmmNetwork(GmmPlannerConfig(hypotheses=4))
+    several.spread_single(single.state_dict(), noise=0.3, seed=0)
+    several.eval()
+    with torch.no_grad():
+        sets, scores = several.split(several(prepared))
+        alone = single(prepared)
+    assert scores is not None and float(scores.abs().max()) == 0.0
+    torch.testing.assert_close(sets[:, 0], alone)  # set 0: the single network
+    assert float((sets[:, 1:] - sets[:, :1]).abs().min(dim=2).values.max()) > 0.0  # the others: noisy
+    alike = GmmNetwork(GmmPlannerConfig(hypotheses=4))
+    alike.spread_single(single.state_dict(), noise=0.0)
+    alike.eval()
+    for k in range(4):
+        torch.testing.assert_close(alike.split(alike(prepared))[0][:, k], single(prepared))
+    with pytest.raises(LearningInputError, match="one-set"):
+        alike.spread_single(several.state_dict(), noise=0.3)
+    with pytest.raises(LearningInputError, match="noise"):
+        alike.spread_single(single.state_dict(), noise=-1.0)
+    for bad in (0, 17, 2.5, True):
+        with pytest.raises(LearningInputError, match="hypotheses"):
+            GmmPlannerConfig(hypotheses=bad)  # type: ignore[arg-type]

@@ -22,7 +22,7 @@ from tableclean.learning.augmentation import cover_marker, paste_object
 from tableclean.learning.checkpoint import read_checkpoint, write_checkpoint
 from tableclean.learning.ddmp_planner import DdmpNetwork, DdmpPlanner, DdmpPlannerConfig
 from tableclean.learning.demo_dataset import DatasetWriter, DemoDataset, SplitConfig, SweepDemo, WipeDemo
-from tableclean.learning.gmm_planner import GmmPlanner
+from tableclean.learning.gmm_planner import GmmNetwork, GmmPlanner
 from tableclean.learning.planner import load
 from tableclean.learning.planner_evaluation import evaluate_ddmp, load_split, path_length
 from tableclean.learning.train import (
@@ -30,6 +30,7 @@ from tableclean.learning.train import (
     TrainConfig,
     _DdmpTask,
     epoch_batches,
+    hypothesis_weights,
     load_object_patches,
     train,
 )
@@ -550,3 +551,133 @@ def test_the_augmentation_blur_is_off_by_default_and_checked() -> None:
     for blur in (-1.0, float("nan"), 7.0):
         with pytest.raises(LearningInputError, match="augment_blur_max_px"):
             TrainConfig(augment_blur_max_px=blur)
+
+
+def test_relaxed_winner_take_all_weights_the_best_set_of_each_demos_pool() -> None:
+    losses = torch.tensor([[3.0, 1.0, 2.0, 5.0], [0.5, 4.0, 3.0, 2.0], [9.0, 8.0, 7.0, 6.0]])
+    weights, best = hypothesis_weights(losses, None, 0.06)
+    assert best.tolist() == [1, 0, 3]
+    np.testing.assert_allclose(
+        weights.numpy(),
+        [[0.02, 0.94, 0.02, 0.02], [0.94, 0.02, 0.02, 0.02], [0.02, 0.02, 0.02, 0.94]],
+        atol=1e-7,
+    )
+    # set 0 belongs to the dedicated demos; the others choose among sets 1 to 3
+    dedicated = torch.tensor([False, False, True])
+    weights, best = hypothesis_weights(losses, dedicated, 0.06)
+    assert best.tolist() == [1, 3, 0]
+    np.testing.assert_allclose(
+        weights.numpy(), [[0.0, 0.94, 0.03, 0.03], [0.0, 0.03, 0.03, 0.94], [1.0, 0.0, 0.0, 0.0]], atol=1e-7
+    )
+    weights, best = hypothesis_weights(losses[:, :2], dedicated, 0.06)  # a pool of one set
+    assert best.tolist() == [1, 1, 0]
+    np.testing.assert_allclose(weights.numpy(), [[0.0, 1.0], [0.0, 1.0], [1.0, 0.0]])
+
+
+def test_several_sets_draw_both_strokes_where_one_set_draws_their_mean(tmp_path: Path) -> None:
+    """Every stain is demonstrated twice, the stroke once each way, which the image cannot
+    show: one set of outputs regresses to the mean of the two, a short stroke; two sets
+    trained by winner-take-all each draw a whole stroke, and the better of them is near
+    the demo either way."""
+
+    def either_way(index: int) -> WipeDemo:
+        demo = wipe_demo(index // 2)
+        return dataclasses.replace(demo, trajectory=demo.trajectory[::-1].copy()) if index % 2 else demo
+
+    data = write_set(tmp_path / "either_way.h5", [either_way(i) for i in range(40)])
+    with DemoDataset(data, WipeDemo) as dataset:
+        demos = [dataset[int(i)] for i in dataset.split("test")]
+    images = torch.from_numpy(np.stack([d.virtual_image for d in demos])).permute(0, 3, 1, 2) / 255.0
+    labels = np.stack([d.trajectory for d in demos])
+
+    def sets_of(planner: object) -> np.ndarray:
+        """(demos, H, 200, 2): the GMR path of every set."""
+        assert isinstance(planner, GmmPlanner)
+        network = planner.network
+        with torch.no_grad():
+            sets, _ = network.split(network(network.prepare(images)))
+            means = network.regress(sets.reshape(-1, 45)).means
+        return means.reshape(len(demos), sets.shape[1], 200, 2).double().numpy()
+
+    config = TrainConfig(epochs=30, batch_size=14, learning_rate=3e-3, seed=3, threads=1)
+    one = train(config, data, tmp_path / "one", progress=False)
+    two = train(dataclasses.replace(config, hypotheses=2), data, tmp_path / "two", progress=False)
+    single, both = sets_of(one.planner), sets_of(two.planner)
+    lengths = path_length(both.reshape(-1, 200, 2)).reshape(len(demos), 2) / path_length(labels)[:, None]
+    assert float(np.median(path_length(single[:, 0]) / path_length(labels))) < 0.7
+    assert float(np.median(lengths)) > 0.8
+    nearest = np.abs(both - labels[:, None]).mean(axis=(2, 3)).min(axis=1)
+    # 1.9 against 2.9 cm here: both nets miss the stains' spots by about as much
+    assert float(np.median(nearest)) < 0.75 * float(
+        np.median(np.abs(single[:, 0] - labels).mean(axis=(1, 2)))
+    )
+    loaded = load(two.checkpoint)
+    np.testing.assert_allclose(
+        loaded.plan(demos[0].virtual_image).trajectory,
+        two.planner.plan(demos[0].virtual_image).trajectory,
+        atol=1e-6,
+    )
+
+
+def test_the_coverage_tasks_demos_train_set_0_and_the_scores_learn_the_task(tmp_path: Path) -> None:
+    """Dark stains are marker demos (the coverage term's task), light ones lentil demos: with
+    the term on, the marker demos have set 0 to themselves, and the scores learn to pick it
+    for their images and sets 1 to 2 for the others'."""
+
+    def mixed(index: int) -> WipeDemo:
+        demo = wipe_demo(index)
+        if index % 2:
+            return demo
+        image = demo.virtual_image.copy()
+        image[(image == 30).all(axis=2)] = 250
+        return dataclasses.replace(demo, virtual_image=image, raw_image=image, task="wipe-lentils")
+
+    data = write_set(tmp_path / "mixed.h5", [mixed(i) for i in range(40)])
+    config = TrainConfig(
+        epochs=30, batch_size=7, learning_rate=3e-3, seed=3, threads=1, hypotheses=3, coverage_weight=0.1
+    )
+    run = train(config, data, tmp_path / "run", progress=False)
+    assert run.history[-1]["test_mae_m"] < 0.75 * run.history[-1]["test_mae_mean_m"]  # 0.64 here
+    network = run.planner.network
+    assert isinstance(network, GmmNetwork)
+    with DemoDataset(data, WipeDemo) as dataset:
+        demos = [dataset[int(i)] for i in dataset.split("test")]
+    images = torch.from_numpy(np.stack([d.virtual_image for d in demos])).permute(0, 3, 1, 2) / 255.0
+    with torch.no_grad():
+        _, scores = network.split(network(network.prepare(images)))
+    assert scores is not None
+    picked = scores.argmax(dim=1).numpy()
+    marker = np.array([d.task == "wipe-marker" for d in demos])
+    assert marker.any() and (~marker).any()
+    assert (picked[marker] == 0).all() and (picked[~marker] != 0).all()
+
+
+def test_fine_tuning_starts_every_set_from_a_trained_one_set_checkpoint(
+    wipe_set: Path, tmp_path: Path
+) -> None:
+    config = TrainConfig(epochs=2, batch_size=14, seed=3, threads=1)
+    first = train(config, wipe_set, tmp_path / "one", progress=False)
+    tuned = dataclasses.replace(
+        config, epochs=1, hypotheses=3, init_checkpoint=str(first.checkpoint), hypothesis_noise=0.0
+    )
+    # a zero learning rate leaves the spread weights as they were loaded: every set is the first run's
+    tuned_run = train(
+        dataclasses.replace(tuned, learning_rate=1e-30), wipe_set, tmp_path / "tuned", progress=False
+    )
+    image = wipe_demo(39).virtual_image
+    np.testing.assert_allclose(
+        tuned_run.planner.plan(image).trajectory, first.planner.plan(image).trajectory, atol=1e-5
+    )
+    assert tuned_run.history[0]["test_mae_m"] == pytest.approx(first.history[-1]["test_mae_m"], rel=1e-4)
+    with pytest.raises(LearningInputError, match="init_checkpoint: no such file"):
+        dataclasses.replace(tuned, init_checkpoint=str(tmp_path / "none.pt"))
+    with pytest.raises(LearningInputError, match="small-coords"):
+        train(dataclasses.replace(tuned, arch="small-coords"), wipe_set, tmp_path / "coords", progress=False)
+    with pytest.raises(LearningInputError, match="one-set"):
+        train(dataclasses.replace(tuned, init_checkpoint=str(tuned_run.checkpoint)), wipe_set, tmp_path / "3")
+    with pytest.raises(LearningInputError, match="wta_epsilon"):
+        TrainConfig(wta_epsilon=1.0)
+    with pytest.raises(LearningInputError, match="score_weight"):
+        TrainConfig(score_weight=-1.0)
+    with pytest.raises(LearningInputError, match="hypothesis_noise"):
+        TrainConfig(hypothesis_noise=float("nan"))
