@@ -1,4 +1,4 @@
-"""Make the shipped planner checkpoints, models/gmm_small.pt and models/ddmp.pt, with their JSON.
+"""Make the shipped planner checkpoints, models/gmm_hypotheses.pt and models/ddmp.pt, with their JSON.
 
 You will see each data set generated, each planner trained (``tableclean train``), then one
 line per model with its test metrics. The GMM is trained in DAgger rounds (see
@@ -6,7 +6,9 @@ line per model with its test metrics. The GMM is trained in DAgger rounds (see
 previous round's planner leaves, and a round trains on its set and the earlier rounds' (see
 :data:`AGGREGATED_FROM`; the rounds whose marker teacher differs take only the lentil demos of
 the rounds before it, see :data:`FIXED_AXIS_FROM`, and the last round only the marker demos of
-its own set, see :data:`MARKER_ONLY_FROM`). Every round ships, as each one's validation set is made
+its own set, see :data:`MARKER_ONLY_FROM`). The last round, gmm_small, is then fine-tuned on its
+own set with six sets of outputs and scores into gmm_hypotheses, the planner `clean` uses (see
+:data:`FINE_TUNED`). Every round ships, as each one's validation set is made
 with the round before it. Each model ships as a slim checkpoint (weights, configs and
 history; no optimiser state) beside a JSON with its configs, data-set settings, seed,
 training time, final train/test metrics (``planner_evaluation.summary_metrics``, stored
@@ -131,11 +133,35 @@ def gmm_train_options(name: str, options: str, dagger_rounds: int) -> str:
     return f"{options} {COVERAGE_OPTIONS}" if coverage else options
 
 
+#: Fine-tuned models: name -> (the shipped model it starts from and whose set it trains on, its
+#: ``tableclean train`` options). gmm_hypotheses is gmm_small with six sets of GMM outputs and
+#: scores (``--hypotheses 6``, relaxed winner-take-all, ``learning/train.py``): the marker demos (the
+#: coverage term's) have set 0 to themselves, with the term at 0.3; each lentil demo trains the
+#: nearest of sets 1 to 5. The late drags' stragglers lie round corner o, and one GMR mean drew a
+#: start 16-30 degrees round it from the teacher's; a set per start does not average them. 12
+#: epochs, the last 4 at a tenth of 3e-4 (benchmarks/experiments/HISTORY.md, "Six sets of outputs").
+FINE_TUNED = {
+    "gmm_hypotheses": (
+        "gmm_small",
+        "--epochs 12 --lr 3e-4 --lr-drop-epochs 4 --batch-size 50 --augment 21 --workers 2 --threads 1"
+        " --coverage-weight 0.3 --hypotheses 6",
+    )
+}
+QUICK_FINE_TUNED = {
+    "gmm_hypotheses": (
+        "gmm_small",
+        "--epochs 1 --batch-size 8 --threads 1 --coverage-weight 0.3 --hypotheses 6",
+    )
+}
 #: name -> (planner, task, demos, train options, generate options), in training order.
 FULL = {
     **{
         name: ("gmm", "wipe", 659, gmm_train_options(name, GMM_OPTIONS, GMM_DAGGER_ROUNDS), extra)
         for name, extra in gmm_rounds(GMM_DAGGER_ROUNDS).items()
+    },
+    **{
+        name: ("gmm", "wipe", 659, options, gmm_rounds(GMM_DAGGER_ROUNDS)[base])
+        for name, (base, options) in FINE_TUNED.items()
     },
     "ddmp": ("ddmp", "sweep", 50, f"{DDMP_OPTIONS} --threads 1", ""),
 }
@@ -149,6 +175,10 @@ QUICK = {
             extra,
         )
         for name, extra in gmm_rounds(QUICK_DAGGER_ROUNDS).items()
+    },
+    **{
+        name: ("gmm", "wipe", 10, options, gmm_rounds(QUICK_DAGGER_ROUNDS)[base])
+        for name, (base, options) in QUICK_FINE_TUNED.items()
     },
     "ddmp": ("ddmp", "sweep", 6, "--stage-epochs 1 1 1 --stage-batches 2 100 100 --threads 1", ""),
 }
@@ -173,9 +203,9 @@ def kept_task(name: str, source: str, dagger_rounds: int) -> str | None:
 
 
 def shipped(dagger_rounds: int) -> tuple[str, ...]:
-    """The models written to the model folder: both planners and every GMM round, as the test makes
-    each round's validation set with the round before it again."""
-    return (*gmm_rounds(dagger_rounds), "ddmp")
+    """The models written to the model folder: both planners, every GMM round, as the test makes
+    each round's validation set with the round before it again, and the fine-tuned models."""
+    return (*gmm_rounds(dagger_rounds), *FINE_TUNED, "ddmp")
 
 
 #: Object images for the D-DMP's stage 1: (count, scene seed); the scenes differ from the sets'.
@@ -293,6 +323,8 @@ def ship(
     ``recipe.specs[name]`` is its (planner, task, demos, train options, generate options); a
     follow-up planner of the generate options is looked up in ``models``. With ``sources``
     (model names, itself last) it trains on their sets merged (``tableclean merge``), made earlier.
+    A fine-tuned model (:data:`FINE_TUNED`) starts from its base model, found in ``models``, and
+    trains on the base's set.
     """
     specs, dagger_rounds = recipe.specs, recipe.dagger_rounds
     planner, task, count, options, extra = specs[name]
@@ -300,7 +332,19 @@ def ship(
     run = work / "runs" / name
     generate(task, count, SEED, data, extra, models, recipe.workers)
     merge_command: list[str] = []
-    if sources:
+    base = FINE_TUNED[name][0] if name in FINE_TUNED else None
+    init: Path | None = None  # the checkpoint a fine-tuned model starts from
+    if base is not None:
+        found = [folder / f"{base}.pt" for folder in models if (folder / f"{base}.pt").is_file()]
+        if not found:
+            raise SystemExit(
+                f"{base}.pt, the model {name} starts from, is in none of {models}: make it first"
+            )
+        init = found[0]
+        options += f" --init-checkpoint {init}"
+        if (work / f"{base}_aggregated.h5").is_file():
+            data = work / f"{base}_aggregated.h5"
+    elif sources:
         merged = [data_path(work, *specs[source][1:3], specs[source][4]) for source in sources]
         data = work / f"{name}_aggregated.h5"
         merge_command = ["merge", *(str(path) for path in merged), "--out", str(data)]
@@ -322,10 +366,15 @@ def ship(
     model = load(out / f"{name}.pt")
     demo_type: type[WipeDemo] | type[SweepDemo] = WipeDemo if task == "wipe" else SweepDemo
     dataset: DemoDataset[Any] = DemoDataset(data, demo_type)
-    val_count, val_seed = recipe.validation["gmm_small" if name.startswith("gmm_small") else name]
+    val_count, val_seed = recipe.validation["gmm_small" if planner == "gmm" else name]
     val_data = data_path(work, task, val_count, extra, val_seed)
     generate(task, val_count, val_seed, val_data, extra, models, recipe.workers)
     history = payload["history"]
+    train_command = " ".join(
+        ["tableclean", *command[:4], data.name, "--out", f"runs/{name}", *command[7:], *options.split()]
+    ).replace(str(work / "objects.npz"), "objects.npz")
+    if init is not None:
+        train_command = train_command.replace(str(init), init.name)
     record = {
         "planner": planner,
         "checkpoint": f"{name}.pt",
@@ -343,9 +392,7 @@ def ship(
             if merge_command
             else {}
         ),
-        "train_command": " ".join(
-            ["tableclean", *command[:4], data.name, "--out", f"runs/{name}", *command[7:], *options.split()]
-        ).replace(str(work / "objects.npz"), "objects.npz"),
+        "train_command": train_command,
         "planner_config": json.loads(payload["planner_config"]),
         "train_config": json.loads(payload["train_config"]),
         "dataset": {
