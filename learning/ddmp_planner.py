@@ -301,6 +301,8 @@ class DdmpPlanner(Planner[DdmpOutputs]):
 
     @torch.no_grad()
     def _plan_batch(self, images: torch.Tensor, options: PlanOptions) -> PlanResult[DdmpOutputs]:
+        if options.task is not None:
+            raise LearningInputError("task: the Deep-DMP planner has one task, the sweep; pass no task.")
         cfg = self.config
         batch = images.shape[0]
         tau = cfg.tau if options.tau is None else float(options.tau)

@@ -75,6 +75,7 @@ from torch import nn
 from tableclean.errors import LearningInputError, NotFittedError
 from tableclean.learning.augmentation import VIRTUAL_ORIGIN_M, VIRTUAL_PX_PER_M
 from tableclean.learning.ddmp_planner import spatial_soft_argmax
+from tableclean.learning.demo_dataset import WIPE_TASKS
 from tableclean.learning.gaussian_mixture import GaussianMixture
 from tableclean.learning.gmm_parameterisation import GmmParameterisation
 from tableclean.learning.gmr import GmrResult, gaussian_mixture_regression
@@ -121,6 +122,10 @@ class GmmPlannerConfig:
             bias (the EM fit) dominates at the start.
         hypotheses: H, the sets of GMM outputs the last layer gives (1 to 16); with H > 1 it
             also gives H scores, and the top-scored set plans. 1 (default): paper 1's one set.
+        dedicated_tasks: H > 1: the wipe tasks whose demos trained set 0 alone (``train.py``);
+            a plan for one of them (``PlanOptions.task``) takes set 0, a plan for another task
+            the top-scored of sets 1 to H - 1, and a plan with no task the top-scored set. ()
+            (default): every set serves every task.
     """
 
     arch: GmmArch = "small"
@@ -129,6 +134,7 @@ class GmmPlannerConfig:
     dropout: float | None = None
     output_weight_std: float = 1e-3
     hypotheses: int = 1
+    dedicated_tasks: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         if self.arch not in GMM_ARCHS:
@@ -146,6 +152,16 @@ class GmmPlannerConfig:
         if not 1 <= self.hypotheses <= MAX_HYPOTHESES:
             raise LearningInputError(
                 f"hypotheses: expected 1 to {MAX_HYPOTHESES} sets of GMM outputs, got {self.hypotheses}."
+            )
+        object.__setattr__(self, "dedicated_tasks", tuple(self.dedicated_tasks))
+        unknown = sorted(set(self.dedicated_tasks) - set(WIPE_TASKS))
+        if unknown:
+            raise LearningInputError(
+                f"dedicated_tasks: expected wipe tasks ({', '.join(WIPE_TASKS)}), got {unknown}."
+            )
+        if self.dedicated_tasks and self.hypotheses < 2:
+            raise LearningInputError(
+                f"dedicated_tasks {self.dedicated_tasks}: set 0 can be their own only with hypotheses >= 2."
             )
 
     @property
@@ -330,12 +346,21 @@ class GmmNetwork(nn.Module):
         sets = packed[:, : h * n].reshape(-1, h, n)
         return sets, (packed[:, h * n :] if h > 1 else None)
 
-    def best(self, packed: torch.Tensor) -> torch.Tensor:
-        """(B, :attr:`n_packed`) outputs -> (B, 45): the top-scored set (the only one for H = 1)."""
+    def best(self, packed: torch.Tensor, task: str | None = None) -> torch.Tensor:
+        """(B, :attr:`n_packed`) outputs -> (B, 45): the top-scored set (the only one for H = 1).
+
+        With ``task`` and ``config.dedicated_tasks``, the top-scored set of the task's own:
+        set 0 for a dedicated task, sets 1 to H - 1 for any other.
+        """
         sets, scores = self.split(packed)
         if scores is None:
             return sets[:, 0]
-        return sets[torch.arange(sets.shape[0], device=sets.device), scores.argmax(dim=1)]
+        rows = torch.arange(sets.shape[0], device=sets.device)
+        if task is None or not self.config.dedicated_tasks:
+            return sets[rows, scores.argmax(dim=1)]
+        if task in self.config.dedicated_tasks:
+            return sets[:, 0]
+        return sets[rows, scores[:, 1:].argmax(dim=1) + 1]
 
     def _packed(self, per_set: torch.Tensor) -> torch.Tensor:
         """(B, 45) added to every set -> (B, :attr:`n_packed`), 0 on the scores."""
@@ -612,14 +637,18 @@ class GmmPlanner(Planner[GmmOutputs]):
 
     @torch.no_grad()
     def _plan_batch(self, images: torch.Tensor, options: PlanOptions) -> PlanResult[GmmOutputs]:
-        if options != PlanOptions():
+        if (options.start, options.goal, options.tau) != (None, None, None):
             raise LearningInputError(
                 "options: the GMM planner plans from the image alone; pass no start, goal or tau."
+            )
+        if options.task is not None and options.task not in WIPE_TASKS:
+            raise LearningInputError(
+                f"task: expected one of {', '.join(WIPE_TASKS)} or None, got {options.task!r}."
             )
         network = self.network
         if self._support_weights is not None:
             images = images * self._support_weights.to(images.dtype)
-        outputs = network.best(network(network.prepare(images)))
+        outputs = network.best(network(network.prepare(images)), options.task)
         result = network.regress(outputs)
         gmm = network.parameterisation.to_gmm(outputs)
         covariances = gmm.scale_tril @ gmm.scale_tril.transpose(-1, -2)

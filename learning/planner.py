@@ -89,18 +89,22 @@ class PlanResult(NamedTuple, Generic[RawT]):
 
 @dataclass(frozen=True)
 class PlanOptions:
-    """Per-call settings of :meth:`Planner.plan`; the GMM planner takes none of them.
+    """Per-call settings of :meth:`Planner.plan`; the GMM planner takes only ``task``.
 
     Attributes:
         start: (D,) or (B, D) start of the DMPs (x [m], y [m], yaw [rad]); None: the planner's default.
         goal: (D,) or (B, D) goal of the DMPs; None: the planner's default. Changing it keeps
             convergence to it, as for a plain DMP (paper 2 eq. 2).
         tau: duration of the motion [s] (temporal scaling, paper 2 eq. 1); None: the default.
+        task: GMM planner only: the wipe task of the dirt (``"wipe-marker"`` or
+            ``"wipe-lentils"``), for a planner whose sets of outputs are split by task
+            (``GmmPlannerConfig.dedicated_tasks``); None: the image alone decides.
     """
 
     start: ArrayLike | None = None
     goal: ArrayLike | None = None
     tau: float | None = None
+    task: str | None = None
 
 
 def check_images(images: object, shape: tuple[int, int, int], *, batched: bool) -> torch.Tensor:

@@ -13,7 +13,9 @@ loss is its best set's, weighted 1 - ``wta_epsilon``, plus ``wta_epsilon`` sprea
 other sets of its pool, plus ``score_weight`` times the cross entropy of the scores against
 that best set. With the coverage term on, the demos of ``coverage_tasks`` have set 0 to
 themselves (it alone takes their loss, and their scores are trained toward it), and the
-other demos' pool is sets 1 to H - 1; otherwise every demo's pool is all H sets. Losses
+other demos' pool is sets 1 to H - 1; otherwise every demo's pool is all H sets. The
+checkpoint's ``GmmPlannerConfig.dedicated_tasks`` then names those tasks, so a plan told
+its task (``PlanOptions.task``) takes a set of that task's own. Losses
 and MAE are those of the top-scored set. ``init_checkpoint`` starts such a run from a
 trained one-set GMM checkpoint (:meth:`GmmNetwork.spread_single`, ``hypothesis_noise``)
 rather than from EM.
@@ -424,10 +426,12 @@ class TrainConfig:
     def planner_config(self) -> GmmPlannerConfig | DdmpPlannerConfig:
         """The architecture config of the planner trained."""
         if self.planner == "gmm":
+            dedicated = self.coverage_tasks if self.hypotheses > 1 and self.coverage_weight > 0.0 else ()
             return GmmPlannerConfig(
                 arch=self.arch,  # type: ignore[arg-type]
                 dropout=self.dropout,
                 hypotheses=self.hypotheses,
+                dedicated_tasks=dedicated,
             )
         return DdmpPlannerConfig(learned_temperature=self.learned_temperature)
 
@@ -772,7 +776,7 @@ class _GmmTask(_Task):
 
         covered = np.isin(dataset.tasks(), config.coverage_tasks)  # (demos,) the coverage term's demos
         #: whether the covered demos have set 0 to themselves (H > 1 with the coverage term on)
-        self.dedicated = planner_config.hypotheses > 1 and config.coverage_weight > 0.0 and covered.any()
+        self.dedicated = bool(planner_config.dedicated_tasks)
 
         def transform_of(view: WipeTorchDataset) -> Callable[[Any], tuple[torch.Tensor, ...]]:
             factor = view.factor  # a sample's augmented index is demo * factor + variant
