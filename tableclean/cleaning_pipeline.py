@@ -90,7 +90,7 @@ from tableclean.errors import (
     UnknownRobotError,
 )
 from tableclean.learning.gmm_planner import GmmPlanner
-from tableclean.learning.planner import Planner, load
+from tableclean.learning.planner import Planner, PlanOptions, load
 from tableclean.robots.icub import ARMS, ICUB_TABLE_HEIGHTS, ICubArmModel
 from tableclean.sim.calibration_world import CalibrationWorld
 from tableclean.sim.cleaning_physics import SpongePath, TableWorld
@@ -195,16 +195,20 @@ def load_planner_of_kind(path: str | Path | None, kind: str, default: Path) -> P
     return planner
 
 
-def plan_for_arm(planner: Planner[Any], image: ImageU8, arm: str, planner_arm: str) -> FloatArray:
+def plan_for_arm(
+    planner: Planner[Any], image: ImageU8, arm: str, planner_arm: str, task: str | None = None
+) -> FloatArray:
     """A GMM planner's (200, 2) path (x, y) [m] for the virtual image of ``arm``.
 
     A planner trained on ``planner_arm``'s demonstrations sees the other arm's image
     mirrored (:meth:`~tableclean.vision.VirtualImageFrame.mirror_image`), and its path is
     mirrored back (y -> -y), as paper 1 runs the left arm on right-arm demonstrations.
+    ``task`` (``"wipe-marker"`` or ``"wipe-lentils"``) is passed as ``PlanOptions.task``: a
+    planner whose sets of outputs are split by task plans with a set of that task's own.
     """
     mirrored = arm != planner_arm
     seen = VIRTUAL_FRAME.mirror_image(image) if mirrored else image
-    planned = np.asarray(planner.plan(seen).trajectory, dtype=float)
+    planned = np.asarray(planner.plan(seen, PlanOptions(task=task)).trajectory, dtype=float)
     return planned * np.array([1.0, -1.0]) if mirrored else planned
 
 
@@ -682,12 +686,16 @@ class CleaningPipeline:
         return float(np.clip(length / cfg.wipe_speed, cfg.min_duration, cfg.max_duration))
 
     def plan(self, image: ImageU8) -> FloatArray:
-        """The planner's (200, 2) path (x, y) [m] for a virtual image, mirrored for the other arm."""
+        """The planner's (200, 2) path (x, y) [m] for a virtual image, mirrored for the other arm.
+
+        The planner is told the scene's task (``PlanOptions.task``), as the scripted baseline
+        and the scoring are: the loop is asked to wipe marker or to gather lentils.
+        """
         if isinstance(self.planner, PathPlanner):
             return np.asarray(self.planner.plan_path(image), dtype=float)
         if self.config.table_only:
             image = np.where(self._on_table[:, :, None], image, np.uint8(0))
-        return plan_for_arm(self.planner, image, self.scene.arm, self.config.planner_arm)
+        return plan_for_arm(self.planner, image, self.scene.arm, self.config.planner_arm, f"wipe-{self.task}")
 
     def looks_clean(self) -> bool:
         """Whether the segmentation sees no dirt (of the scene's task) in the current image."""

@@ -184,3 +184,9 @@ def test_the_soft_argmax_networks_make_their_grids_on_the_inputs_device(arch: st
     assert forcing.device == position.device == meta
     gmm = GmmNetwork(GmmPlannerConfig(arch=arch)).to(meta)  # type: ignore[arg-type]
     assert gmm(gmm.prepare(torch.zeros(2, 3, 240, 320, device=meta))).device == meta
+
+
+def test_the_ddmp_planner_refuses_a_wipe_task() -> None:
+    planner = DdmpPlanner()
+    with pytest.raises(LearningInputError, match="task: the Deep-DMP planner has one task"):
+        planner.plan(np.zeros((200, 200, 3), np.uint8), PlanOptions(task="wipe-marker"))

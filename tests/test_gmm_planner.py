@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 import torch
 
+from tableclean.cleaning_pipeline import plan_for_arm
 from tableclean.errors import CheckpointError, LearningInputError
 from tableclean.learning.checkpoint import write_checkpoint
 from tableclean.learning.gmm_planner import (
@@ -18,7 +19,7 @@ from tableclean.learning.gmm_planner import (
     input_support,
     parameter_count,
 )
-from tableclean.learning.planner import load
+from tableclean.learning.planner import PlanOptions, load
 from tableclean.learning.trajectory_loss import trajectory_loss
 
 
@@ -354,3 +355,44 @@ def test_a_one_set_network_spreads_into_every_set_for_fine_tuning() -> None:
     for bad in (0, 17, 2.5, True):
         with pytest.raises(LearningInputError, match="hypotheses"):
             GmmPlannerConfig(hypotheses=bad)  # type: ignore[arg-type]
+
+
+def test_a_plan_told_its_task_takes_a_set_of_that_tasks_own() -> None:
+    torch.manual_seed(6)
+    config = GmmPlannerConfig(hypotheses=3, dedicated_tasks=("wipe-marker",))
+    network = GmmNetwork(config)
+    network.init_output_bias(paths(10))
+    layer = network.output_layer
+    with torch.no_grad():
+        layer.bias[9:12] += 0.05  # set 0 (the marker's): component 3's mean 5 cm away
+        layer.bias[2 * 45 + 9 : 2 * 45 + 12] -= 0.05  # set 2: 5 cm the other way
+        layer.bias[135:] = torch.tensor([2.0, 1.0, 0.0])  # set 0 scores highest, then set 1
+    network.eval()
+    planner = GmmPlanner(config, network)
+    image = np.full((240, 320, 3), 128, np.uint8)
+    prepared = network.prepare(torch.from_numpy(image).permute(2, 0, 1)[None] / 255.0)
+    with torch.no_grad():
+        sets, _ = network.split(network(prepared))
+        paths_of = network.regress(sets[0]).means.double().numpy()  # (3, 200, 2): each set's path
+    for task, chosen in ((None, 0), ("wipe-marker", 0), ("wipe-lentils", 1)):
+        np.testing.assert_allclose(
+            planner.plan(image, PlanOptions(task=task)).trajectory, paths_of[chosen], atol=1e-5
+        )
+    # the closed loop's planning call passes the task on
+    np.testing.assert_allclose(
+        plan_for_arm(planner, image, "right", "right", "wipe-lentils"), paths_of[1], atol=1e-5
+    )
+    undivided = GmmNetwork(GmmPlannerConfig(hypotheses=3))  # the same weights, no dedicated tasks
+    undivided.load_state_dict(network.state_dict())
+    plain = GmmPlanner(GmmPlannerConfig(hypotheses=3), undivided.eval())  # the top score, whatever the task
+    np.testing.assert_allclose(
+        plain.plan(image, PlanOptions(task="wipe-lentils")).trajectory, paths_of[0], atol=1e-5
+    )
+    with pytest.raises(LearningInputError, match="task: expected one of wipe-marker, wipe-lentils"):
+        planner.plan(image, PlanOptions(task="marker"))
+    with pytest.raises(LearningInputError, match="no start, goal or tau"):
+        planner.plan(image, PlanOptions(tau=2.0))
+    with pytest.raises(LearningInputError, match="hypotheses >= 2"):
+        GmmPlannerConfig(dedicated_tasks=("wipe-marker",))
+    with pytest.raises(LearningInputError, match="dedicated_tasks: expected wipe tasks"):
+        GmmPlannerConfig(hypotheses=2, dedicated_tasks=("sweep",))
