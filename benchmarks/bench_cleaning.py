@@ -4,7 +4,7 @@ The end-to-end issue's target: one repetition of ``tableclean clean``, without t
 under 1 s on this machine (render, warp with H(q) and G, plan, GMR, track, physics, measure).
 
 - ``clean_marker_rep_median_s``, ``clean_lentils_rep_median_s``: the median over the demo's 5
-  repetitions of its marker and lentil scene (left arm, h_t = -0.10 m, ``models/gmm_small.pt``).
+  repetitions of its marker and lentil scene (left arm, h_t = -0.10 m, ``models/gmm_hypotheses.pt``).
 - ``clean_rep_max_s``: the slowest of those 10 repetitions.
 - ``sweep_s``: the demo's KUKA sweep (render, plan with ``models/ddmp.pt``, track, physics).
 - ``wipe_ink_480_ms``, ``wipe_lentils_480_ms``: the cleaning physics of one 480-sample sponge

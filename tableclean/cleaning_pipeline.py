@@ -136,7 +136,7 @@ TARGETS = {"marker": 10.0, "lentils": 0.06}
 #: then ask for ``--checkpoint``.
 SHIPPED_MODELS = Path(__file__).resolve().parents[1] / "models"
 #: The checkpoint ``tableclean clean`` uses when none is given.
-DEFAULT_GMM_CHECKPOINT = SHIPPED_MODELS / "gmm_small.pt"
+DEFAULT_GMM_CHECKPOINT = SHIPPED_MODELS / "gmm_hypotheses.pt"
 #: Robots ``tableclean clean`` runs on (paper 1 is the iCub's).
 CLEAN_ROBOTS = ("icub",)
 #: Tasks of a random scene: paper 1's two.

@@ -1,7 +1,7 @@
 """``tableclean demo``, the README's main job: both papers' tasks with the shipped planners.
 
 1. Load both robots and place each tool on its table (a palm-down placo solve per arm).
-2. Paper 1 on the iCub's LEFT arm with the right-arm GMM planner (models/gmm_small.pt):
+2. Paper 1 on the iCub's LEFT arm with the right-arm GMM planner (models/gmm_hypotheses.pt):
    a marker scene and a lentil scene, 5 repetitions each, G calibrated first.
 3. Paper 2 on the KUKA: one sweep with the Deep-DMP planner (models/ddmp.pt).
 

@@ -42,7 +42,7 @@ def test_clean_json_with_the_shipped_model_parses_and_m1_strictly_decreases(
     save_scene(random_table_scene(1, "marker", "right", -0.10), scene)
     out = tmp_path / "out"
     argv = ["clean", "--scene", str(scene), "--reps", "2", "--json", "--out", str(out)]
-    assert main(argv) == 0  # models/gmm_small.pt
+    assert main(argv) == 0  # models/gmm_hypotheses.pt
     report = json.loads(capsys.readouterr().out)
     assert report["task"] == "marker" and report["arm"] == "right" and report["table_height_m"] == -0.10
     assert report["repeat_when_clean"] is True

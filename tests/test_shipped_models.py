@@ -11,6 +11,8 @@ From round 3 on the marker teacher points the stroke axis to +x (``--fixed-axis-
 with the fewest strokes that cover the stain (``--extra-strokes 0``), so those rounds take only
 the lentil demos of rounds 1 and 2, and they are trained with a coverage term beside eq. 7 for the
 marker wipes (``--coverage-weight 0.1``). gmm_small takes only the marker demos of its own set.
+gmm_hypotheses, the planner ``clean`` uses, is gmm_small fine-tuned on gmm_small's set with six
+sets of outputs and scores.
 """
 
 from __future__ import annotations
@@ -36,7 +38,7 @@ from tableclean.vision.virtual_camera import VIRTUAL_FRAME
 
 MODELS = Path(__file__).parents[1] / "models"
 GMM_ROUNDS = ("gmm_small_round0", "gmm_small_round1", "gmm_small_round2", "gmm_small_round3", "gmm_small")
-SHIPPED = (*GMM_ROUNDS, "ddmp")
+SHIPPED = (*GMM_ROUNDS, "gmm_hypotheses", "ddmp")
 FIXED_AXIS = ("gmm_small_round3", "gmm_small")  # the rounds of the fixed-axis marker teacher
 TEACHER_OPTIONS = "--reverse-probability 0 --lentil-strokes 1 --followups 0.5 --table-only"
 
@@ -84,7 +86,7 @@ def test_shipped_models_are_small_and_carry_their_settings() -> None:
         assert {"task", "count", "seed", "checksum", "settings", "train", "test"} <= set(record["dataset"])
         assert any(key.startswith("train_") for key in record["metrics"])
         assert any(key.startswith("test_") for key in record["metrics"])
-    assert total < 15 * 2**20, f"the shipped models take {total / 2**20:.1f} MiB"
+    assert total < 20 * 2**20, f"the shipped models take {total / 2**20:.1f} MiB"
     for name in GMM_ROUNDS:
         gmm = _record(name)
         for settings in _generator_settings(gmm):  # a teacher with a habit, half the wipes follow-ups
@@ -160,6 +162,27 @@ def test_shipped_models_are_small_and_carry_their_settings() -> None:
     ddmp = _record("ddmp")["train_config"]
     assert ddmp["stage1_patches"] is not None  # stage 1 on inserted objects (paper 2 Fig. 5b)
     assert ddmp["stage_batches"][1:] == [100, 100]  # paper 2's batch of 100 data points
+
+
+def test_gmm_hypotheses_is_gmm_small_fine_tuned_with_six_sets_of_outputs() -> None:
+    record, base = _record("gmm_hypotheses"), _record("gmm_small")
+    config = record["train_config"]
+    assert config["hypotheses"] == 6 and config["wta_epsilon"] == 0.05 and config["score_weight"] == 1.0
+    assert Path(config["init_checkpoint"]).name == "gmm_small.pt"
+    assert config["coverage_weight"] == 0.3 and config["coverage_tasks"] == ["wipe-marker"]
+    assert record["planner_config"]["hypotheses"] == 6
+    assert record["planner_config"]["dedicated_tasks"] == ["wipe-marker"]  # set 0 is the marker's
+    assert record["train_command"].endswith("--hypotheses 6 --init-checkpoint gmm_small.pt")
+    # gmm_small's set, made again by the recipe: the same sets, tasks kept, demos and split
+    ours, theirs = record["dataset"], base["dataset"]
+    assert (ours["count"], ours["train"], ours["test"]) == (theirs["count"], theirs["train"], theirs["test"])
+    assert [(m["num_demos"], m.get("tasks")) for m in ours["settings"]["merged"]] == [
+        (m["num_demos"], m.get("tasks")) for m in theirs["settings"]["merged"]
+    ]
+    planner = load(MODELS / "gmm_hypotheses.pt")
+    assert isinstance(planner, GmmPlanner) and planner.config.hypotheses == 6
+    assert planner.input_support is not None
+    assert record["validation"]["generate_options"] == base["validation"]["generate_options"]
 
 
 def test_gmm_small_shows_its_network_the_pixels_its_training_images_showed() -> None:
