@@ -78,8 +78,9 @@ def test_m1_drops_over_repetitions_on_a_seeded_marker_scene(
     cleaned = list(shipped.run().repetitions)
     true_m1 = [r.m1_true for r in cleaned]
     assert all(b < a for a, b in zip([100.0, *true_m1], true_m1, strict=False))
-    assert true_m1[-1] < 10.0  # 23.3, 2.4 and 1.3 %
-    assert cleaned[-1].m1_segmented < cleaned[0].m1_segmented < 100.0
+    assert true_m1[-1] < 10.0  # 8.5 % after the first pass, 0.6 % after the third
+    # the faint ink the first pass leaves is below the segmentation's threshold: 0 % seen from then on
+    assert cleaned[-1].m1_segmented <= cleaned[0].m1_segmented < 100.0
 
 
 def test_true_contact_force_stays_in_the_band_despite_kinematic_errors(
