@@ -182,7 +182,10 @@ def test_gmm_hypotheses_is_gmm_small_fine_tuned_with_six_sets_of_outputs() -> No
     planner = load(MODELS / "gmm_hypotheses.pt")
     assert isinstance(planner, GmmPlanner) and planner.config.hypotheses == 6
     assert planner.input_support is not None
-    assert record["validation"]["generate_options"] == base["validation"]["generate_options"]
+    # the same teacher: gmm_small's JSON predates the flag that names its lentil teacher
+    options = record["validation"]["generate_options"]
+    assert " --gathered-drag-to-aim" in options
+    assert options.replace(" --gathered-drag-to-aim", "") == base["validation"]["generate_options"]
 
 
 def test_gmm_small_shows_its_network_the_pixels_its_training_images_showed() -> None:
