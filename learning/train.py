@@ -17,8 +17,8 @@ other demos' pool is sets 1 to H - 1; otherwise every demo's pool is all H sets.
 checkpoint's ``GmmPlannerConfig.dedicated_tasks`` then names those tasks, so a plan told
 its task (``PlanOptions.task``) takes a set of that task's own. Losses
 and MAE are those of the top-scored set. ``init_checkpoint`` starts such a run from a
-trained one-set GMM checkpoint (:meth:`GmmNetwork.spread_single`, ``hypothesis_noise``)
-rather than from EM.
+trained one-set GMM checkpoint (:meth:`GmmNetwork.spread_single`, ``hypothesis_noise``),
+or continues one with the same sets, rather than starting from EM.
 MAE is the mean over the 200 points and both coordinates of |mu(n) - T(n)| [m]; paper 1
 reports it in cm. Train metrics come from the training passes (augmented, dropout on); test
 metrics from an eval pass over the test split. ``test_mae_mean_m`` is the MAE of the mean
@@ -249,9 +249,10 @@ class TrainConfig:
         wta_epsilon: H > 1: the share of a demo's loss spread over the other sets of its pool
             (Rupprecht et al.'s epsilon), in [0, 1).
         score_weight: H > 1: gain of the scores' cross entropy against the best set.
-        init_checkpoint: GMM: a trained one-set GMM checkpoint of the same architecture to
-            start from (its weights in every set, :meth:`GmmNetwork.spread_single`), or None:
-            start from EM. The run's data set may be the checkpoint's own.
+        init_checkpoint: GMM: a trained GMM checkpoint of the same architecture to start from,
+            or None: start from EM. A one-set checkpoint's weights go in every set
+            (:meth:`GmmNetwork.spread_single`); one with this run's sets and dedicated tasks is
+            loaded as it is. The run's data set may be the checkpoint's own.
         hypothesis_noise: with ``init_checkpoint`` and H > 1: the noise on sets 1 to H - 1's
             copied weights, in standard deviations of those weights.
         augment_factor: GMM augmentation factor (21 in paper 1); 1 trains on the demos as stored.
@@ -860,7 +861,11 @@ class _GmmTask(_Task):
 
 
 def _start_from(network: GmmNetwork, path: str, noise: float, seed: int) -> None:
-    """Load the one-set GMM checkpoint at ``path`` into ``network``'s sets (``init_checkpoint``)."""
+    """Load the GMM checkpoint at ``path`` into ``network``'s sets (``init_checkpoint``).
+
+    A one-set checkpoint fills every set (:meth:`GmmNetwork.spread_single`, ``noise``); one with
+    this run's sets and dedicated tasks is loaded as it is, so a fine-tune continues from it.
+    """
     payload = read_checkpoint(path)
     if payload.get("planner") != "gmm":
         kind = payload.get("planner")
@@ -873,11 +878,17 @@ def _start_from(network: GmmNetwork, path: str, noise: float, seed: int) -> None
             f"{theirs.n_points} points, this run trains {ours.arch} with {ours.n_components} and "
             f"{ours.n_points}; give --arch {theirs.arch} or another checkpoint."
         )
-    if theirs.hypotheses != 1:
+    if theirs.hypotheses == 1:
+        network.spread_single(payload["model"], noise, seed)
+        return
+    if (theirs.hypotheses, theirs.dedicated_tasks) != (ours.hypotheses, ours.dedicated_tasks):
         raise LearningInputError(
-            f"init_checkpoint {path}: has {theirs.hypotheses} sets of outputs; give a one-set checkpoint."
+            f"init_checkpoint {path}: has {theirs.hypotheses} sets of outputs with dedicated tasks "
+            f"{list(theirs.dedicated_tasks)}, this run trains {ours.hypotheses} with "
+            f"{list(ours.dedicated_tasks)}; give a one-set checkpoint, or --hypotheses {theirs.hypotheses} "
+            "and the coverage term it was trained with."
         )
-    network.spread_single(payload["model"], noise, seed)
+    network.load_state_dict(payload["model"])
 
 
 class _DdmpTask(_Task):
@@ -1317,7 +1328,8 @@ def add_train_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--init-checkpoint",
-        help="GMM: start from this trained one-set GMM checkpoint (copied into every set) rather than EM",
+        help="GMM: start from this trained GMM checkpoint rather than EM: a one-set one is copied into "
+        "every set, one with the run's sets is loaded as it is",
     )
     parser.add_argument(
         "--hypothesis-noise",

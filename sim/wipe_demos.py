@@ -105,8 +105,9 @@ FloatArray = NDArray[np.float64]
 class FollowupPlanner(Protocol):
     """A planner that makes the earlier passes of follow-up demos (DAgger's learner)."""
 
-    def plan_path(self, image: NDArray[np.uint8]) -> FloatArray:
-        """The (200, 2) hand path (x, y) [m] for a (240, 320, 3) virtual image of the data set's arm."""
+    def plan_path(self, image: NDArray[np.uint8], task: str) -> FloatArray:
+        """The (200, 2) hand path (x, y) [m] for a (240, 320, 3) virtual image of the data set's arm,
+        told the demo's task (``"wipe-marker"`` or ``"wipe-lentils"``), as the closed loop is."""
         ...
 
 
@@ -400,7 +401,7 @@ class WipeDemoMaker:
             renderer = SceneRenderer(drawn, model=self.robot, settings=self.render_settings)
             followup = None
             if s.followup_fraction > 0.0 and rng.uniform() < s.followup_fraction:
-                followup = self.earlier_pass(drawn, rng, renderer, q_start)
+                followup = self.earlier_pass(drawn, rng, renderer, q_start, demo_task(s, index))
             world, scene = followup if followup is not None else (None, drawn)
             raw, virtual = self.images(renderer, q_start, world, rng)
             teacher = demonstrate(scene, rng, s.teacher)
@@ -453,13 +454,14 @@ class WipeDemoMaker:
         rng: np.random.Generator,
         renderer: SceneRenderer | None = None,
         q_start: FloatArray | None = None,
+        task: str | None = None,
     ) -> tuple[TableWorld, TableScene] | None:
         """The table after imperfect earlier passes, and the scene of what they left.
 
         Each pass is the teacher's path for the dirt left (:func:`remaining_dirt`) moved by
         a normal offset of ``followup_offset`` per axis, or with a follow-up planner that
         planner's path for the virtual image of the table now (seen from ``q_start``
-        through ``renderer``); it is wiped at :data:`EARLIER_PASS_FORCE`.
+        through ``renderer``), told ``task``; it is wiped at :data:`EARLIER_PASS_FORCE`.
         There is one pass, or with ``followup_passes`` = n > 1 a number drawn from 1 to n;
         the passes stop early when one leaves too little.
 
@@ -475,10 +477,12 @@ class WipeDemoMaker:
         dirt = scene
         for _ in range(count):
             if self.planner is not None:
-                if renderer is None or q_start is None:
-                    raise GenerationError("a follow-up planner's pass needs the renderer and start posture")
+                if renderer is None or q_start is None or task is None:
+                    raise GenerationError(
+                        "a follow-up planner's pass needs the renderer, the start posture and the task"
+                    )
                 _, virtual = self.images(renderer, q_start, world, rng)
-                path = np.asarray(self.planner.plan_path(virtual), dtype=float)
+                path = np.asarray(self.planner.plan_path(virtual, task), dtype=float)
             else:
                 path = demonstrate(dirt, rng, self.settings.teacher).points
                 path = path + rng.normal(0.0, self.settings.followup_offset, 2)
@@ -514,7 +518,7 @@ def check_followup_planner(settings: WipeDemoSettings, planner: FollowupPlanner 
         )
     if planner is not None and not callable(getattr(planner, "plan_path", None)):
         raise GenerationError(
-            f"the follow-up planner needs a plan_path(image) method; got {type(planner).__name__}"
+            f"the follow-up planner needs a plan_path(image, task) method; got {type(planner).__name__}"
         )
 
 

@@ -249,9 +249,10 @@ class LearnedPathPlanner:
         if support is not None:
             self.name += f" input support sha256:{support}"
 
-    def plan_path(self, image: ImageU8) -> FloatArray:
-        """The planner's (200, 2) path (x, y) [m] for a (240, 320, 3) uint8 virtual image of :attr:`arm`."""
-        return plan_for_arm(self.planner, image, self.arm, self.planner_arm)
+    def plan_path(self, image: ImageU8, task: str | None = None) -> FloatArray:
+        """The planner's (200, 2) path (x, y) [m] for a (240, 320, 3) uint8 virtual image of :attr:`arm`,
+        told ``task`` (``PlanOptions.task``) when given: the demo workers tell it each demo's."""
+        return plan_for_arm(self.planner, image, self.arm, self.planner_arm, task)
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         torch.set_num_threads(1)

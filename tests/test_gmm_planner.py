@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import torch
 
-from tableclean.cleaning_pipeline import plan_for_arm
+from tableclean.cleaning_pipeline import LearnedPathPlanner, plan_for_arm
 from tableclean.errors import CheckpointError, LearningInputError
 from tableclean.learning.checkpoint import write_checkpoint
 from tableclean.learning.gmm_planner import (
@@ -382,6 +382,10 @@ def test_a_plan_told_its_task_takes_a_set_of_that_tasks_own() -> None:
     np.testing.assert_allclose(
         plan_for_arm(planner, image, "right", "right", "wipe-lentils"), paths_of[1], atol=1e-5
     )
+    # and so does the follow-up planner of `generate`, told each demo's task
+    followup = LearnedPathPlanner(planner, "right")
+    np.testing.assert_allclose(followup.plan_path(image, "wipe-lentils"), paths_of[1], atol=1e-5)
+    np.testing.assert_allclose(followup.plan_path(image, "wipe-marker"), paths_of[0], atol=1e-5)
     undivided = GmmNetwork(GmmPlannerConfig(hypotheses=3))  # the same weights, no dedicated tasks
     undivided.load_state_dict(network.state_dict())
     plain = GmmPlanner(GmmPlannerConfig(hypotheses=3), undivided.eval())  # the top score, whatever the task

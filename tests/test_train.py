@@ -673,8 +673,15 @@ def test_fine_tuning_starts_every_set_from_a_trained_one_set_checkpoint(
         dataclasses.replace(tuned, init_checkpoint=str(tmp_path / "none.pt"))
     with pytest.raises(LearningInputError, match="small-coords"):
         train(dataclasses.replace(tuned, arch="small-coords"), wipe_set, tmp_path / "coords", progress=False)
-    with pytest.raises(LearningInputError, match="one-set"):
-        train(dataclasses.replace(tuned, init_checkpoint=str(tuned_run.checkpoint)), wipe_set, tmp_path / "3")
+    # a checkpoint with the run's sets is loaded as it is: a fine-tune goes on from it
+    again = dataclasses.replace(tuned, init_checkpoint=str(tuned_run.checkpoint), learning_rate=1e-30)
+    again_run = train(again, wipe_set, tmp_path / "again", progress=False)
+    ours, theirs = again_run.planner.network.state_dict(), tuned_run.planner.network.state_dict()
+    assert ours.keys() == theirs.keys()
+    for name in ours:
+        torch.testing.assert_close(ours[name], theirs[name], atol=1e-6, rtol=0.0)
+    with pytest.raises(LearningInputError, match="has 3 sets of outputs with dedicated tasks"):
+        train(dataclasses.replace(again, hypotheses=2), wipe_set, tmp_path / "2")
     with pytest.raises(LearningInputError, match="wta_epsilon"):
         TrainConfig(wta_epsilon=1.0)
     with pytest.raises(LearningInputError, match="score_weight"):

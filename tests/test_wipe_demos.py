@@ -226,14 +226,16 @@ def test_follow_ups_of_several_earlier_passes_show_the_tables_of_later_repetitio
 
 
 class _RecordingPlanner:
-    """A follow-up planner that keeps the images it is shown and plans a fixed path for them."""
+    """A follow-up planner that keeps the images and tasks it is shown and plans a fixed path for them."""
 
     def __init__(self, path: np.ndarray) -> None:
         self.path = path
         self.images: list[np.ndarray] = []
+        self.tasks: list[str] = []
 
-    def plan_path(self, image: np.ndarray) -> np.ndarray:
+    def plan_path(self, image: np.ndarray, task: str) -> np.ndarray:
         self.images.append(image)
+        self.tasks.append(task)
         return self.path
 
 
@@ -255,6 +257,7 @@ def test_a_followup_planner_makes_the_earlier_passes_from_the_image_of_the_table
     away = _RecordingPlanner(np.column_stack([np.linspace(3.0, 3.2, 200), np.zeros(200)]))
     missed = WipeDemoMaker(named, G, planner=away).record(index, SEED)
     assert missed.scene == drawn and len(away.images) == 1
+    assert away.tasks == ["wipe-lentils"]  # told the demo's task, as the closed loop is
     shown = away.images[0]
     assert shown.shape == (240, 320, 3) and shown.dtype == np.uint8
     # it saw the table the fresh demo shows (the renderer's noise differs), so it saw the lentils
@@ -272,10 +275,19 @@ def test_a_followup_planner_makes_the_earlier_passes_from_the_image_of_the_table
     # with several passes, it plans each from the table the previous one left
     several = replace(named, followup_passes=4)
     repeat = _RecordingPlanner(drag)
-    WipeDemoMaker(several, G, planner=repeat).earlier_pass(
-        drawn, np.random.default_rng(3), SceneRenderer(drawn, model=maker.robot), fresh.q_start
+    several_maker = WipeDemoMaker(several, G, planner=repeat)
+    several_maker.earlier_pass(
+        drawn,
+        np.random.default_rng(3),
+        SceneRenderer(drawn, model=maker.robot),
+        fresh.q_start,
+        "wipe-lentils",
     )
     assert len(repeat.images) == int(np.random.default_rng(3).integers(1, 5))
+    with pytest.raises(GenerationError, match="the renderer, the start posture and the task"):
+        several_maker.earlier_pass(
+            drawn, np.random.default_rng(3), SceneRenderer(drawn, model=maker.robot), fresh.q_start
+        )
 
 
 def test_a_followup_planner_is_named_in_the_settings_and_refused_unnamed(tmp_path: Path) -> None:
