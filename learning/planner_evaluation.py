@@ -6,8 +6,9 @@ mu(n) and the demonstration T(n), MAE = mean over the N = 200 points and both co
 reported in cm). :func:`evaluate_gmm` also gives the mean point distance, mean over n of
 ||mu(n) - T(n)|| [m], the measure the simulated teacher's spread is stated in
 (``tableclean.sim.wipe_teacher``). Here both come from eval-mode passes over the stored
-images, without augmentation, so train and test are measured alike (the training log's
-train MAE is over augmented images with dropout on). :func:`plot_gmm_examples` draws planned
+images, without augmentation, each planned told its demo's task as the closed loop is, so
+train and test are measured alike (the training log's train MAE is over augmented images
+with dropout on). :func:`plot_gmm_examples` draws planned
 (blue) and demonstrated (green) paths over the virtual images, as paper 1 Fig. 5.
 
 **Deep-DMP planner** (paper 2, IV-C). The soft-argmax position, rescaled from [-1, 1) to
@@ -41,7 +42,7 @@ from tableclean.learning.augmentation import VIRTUAL_ORIGIN_M, VIRTUAL_PX_PER_M
 from tableclean.learning.ddmp_planner import DDMP_IMAGE_SHAPE, DdmpPlanner, position_to_px
 from tableclean.learning.demo_dataset import DemoDataset, SplitName, SweepDemo, WipeDemo
 from tableclean.learning.gmm_planner import GMM_IMAGE_SHAPE, GMM_TRAJECTORY_POINTS, GmmPlanner
-from tableclean.learning.planner import Planner, check_images
+from tableclean.learning.planner import Planner, PlanOptions, check_images
 
 FloatArray = NDArray[np.float64]
 
@@ -222,20 +223,29 @@ def uncovered(planned: ArrayLike, demonstrated: ArrayLike) -> FloatArray:
     return out
 
 
-def evaluate_gmm(planner: GmmPlanner, images: ArrayLike, trajectories: ArrayLike) -> GmmEvaluation:
+def evaluate_gmm(
+    planner: GmmPlanner,
+    images: ArrayLike,
+    trajectories: ArrayLike,
+    tasks: Sequence[str] | None = None,
+) -> GmmEvaluation:
     """Plan every image with the GMM planner and measure it against the demonstrations.
 
     Args:
         planner: a loaded planner (eval mode).
         images: (M, 240, 320, 3) uint8 virtual images.
         trajectories: (M, 200, 2) demonstrated hand paths [m].
+        tasks: each demo's task (``"wipe-marker"`` or ``"wipe-lentils"``), passed as
+            ``PlanOptions.task`` as the closed loop passes it (a planner whose sets of outputs
+            are split by task plans with that task's); None plans from the images alone.
 
     Returns:
         GmmEvaluation with the planned paths, per-demo MAE and mean point distance.
 
     Raises:
         ImageFormatError: bad images.
-        LearningInputError: trajectories of the wrong shape, or a count that differs from the images'.
+        LearningInputError: trajectories of the wrong shape, or a count of images or tasks that
+            differs from the trajectories'.
     """
     frames = np.asarray(images)
     paths = _array("trajectories", trajectories, (None, GMM_TRAJECTORY_POINTS, 2))
@@ -245,9 +255,15 @@ def evaluate_gmm(planner: GmmPlanner, images: ArrayLike, trajectories: ArrayLike
         )
     if paths.shape[0] == 0:
         raise LearningInputError("images: expected at least one demonstration, got none.")
-    planned = np.concatenate(
-        [planner.plan_many(frames[part]).trajectory for part in _batches(len(frames), EVAL_BATCH)]
-    )
+    if tasks is not None and len(tasks) != paths.shape[0]:
+        raise LearningInputError(f"tasks: expected {paths.shape[0]} (one per trajectory), got {len(tasks)}.")
+    told = np.array([None] * len(paths) if tasks is None else list(tasks), dtype=object)
+    planned = np.empty(paths.shape)
+    for task in dict.fromkeys(told.tolist()):
+        rows = np.flatnonzero(told == task)
+        for part in _batches(len(rows), EVAL_BATCH):
+            chosen = rows[part]
+            planned[chosen] = planner.plan_many(frames[chosen], PlanOptions(task=task)).trajectory
     return GmmEvaluation(planned, trajectory_mae(planned, paths), mean_point_distance(planned, paths))
 
 
@@ -371,9 +387,13 @@ def load_split(dataset: DemoDataset[Any], split: SplitName, fields: Sequence[str
 
 
 def gmm_split_metrics(planner: GmmPlanner, dataset: DemoDataset[WipeDemo], split: SplitName) -> GmmEvaluation:
-    """:func:`evaluate_gmm` on a split of a wipe set (stored images, no augmentation)."""
+    """:func:`evaluate_gmm` on a split of a wipe set (stored images, no augmentation), each demo
+    planned told its task."""
     arrays = load_split(dataset, split, ("virtual_image", "trajectory"))
-    return evaluate_gmm(planner, arrays["virtual_image"], arrays["trajectory"])
+    every = dataset.tasks()
+    return evaluate_gmm(
+        planner, arrays["virtual_image"], arrays["trajectory"], [every[int(i)] for i in dataset.split(split)]
+    )
 
 
 def ddmp_split_metrics(

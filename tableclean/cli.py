@@ -517,6 +517,7 @@ def _evaluate_gmm(
     planner: GmmPlanner, dataset: DemoDataset[WipeDemo], args: argparse.Namespace
 ) -> dict[str, object]:
     from tableclean.learning.planner_evaluation import (
+        evaluate_gmm,
         gmm_split_metrics,
         load_split,
         path_length,
@@ -552,7 +553,8 @@ def _evaluate_gmm(
         chosen = dataset.split("test")[: args.examples]
         frames = np.stack([dataset.read_fields(int(i), ("virtual_image",))["virtual_image"] for i in chosen])
         demos = np.stack([dataset.read_fields(int(i), ("trajectory",))["trajectory"] for i in chosen])
-        planned = planner.plan_many(frames).trajectory
+        every = dataset.tasks()
+        planned = evaluate_gmm(planner, frames, demos, [every[int(i)] for i in chosen]).planned
         errors = 100 * np.abs(planned - demos).mean(axis=(1, 2))
         titles = [f"test demo {i}: MAE {e:.1f} cm" for i, e in zip(chosen, errors, strict=True)]
         figure = plot_gmm_examples(frames, planned, demos, Path(args.out) / "gmm_examples.png", titles)

@@ -11,6 +11,7 @@ import torch
 from tableclean.errors import ImageFormatError, LearningInputError
 from tableclean.learning.ddmp_planner import DdmpPlanner, DdmpPlannerConfig
 from tableclean.learning.gmm_planner import GmmPlanner, GmmPlannerConfig
+from tableclean.learning.planner import PlanOptions
 from tableclean.learning.planner_evaluation import (
     PositionAccuracy,
     evaluate_ddmp,
@@ -151,6 +152,30 @@ def test_an_untrained_gmm_planner_scores_its_mean_motion() -> None:
         evaluate_gmm(planner, images[:5], paths)
     with pytest.raises(ImageFormatError):
         evaluate_gmm(planner, images.astype(np.float32) * 2.0, paths)
+
+
+def test_each_demo_is_planned_told_its_task() -> None:
+    paths = _paths(6, seed=1)
+    torch.manual_seed(0)
+    config = GmmPlannerConfig(hypotheses=3, dedicated_tasks=("wipe-marker",))
+    planner = GmmPlanner(config)
+    layer = planner.network.output_layer
+    planner.network.init_output_bias(paths, seed=0)
+    with torch.no_grad():
+        layer.bias[2 * 45 + 9 : 2 * 45 + 12] -= 0.05  # set 2: component 3's mean 5 cm away
+        layer.bias[135:] = torch.tensor([0.0, 1.0, 2.0])  # set 2 scores highest
+    planner.network.eval()
+    images = np.random.default_rng(2).integers(0, 256, (6, 240, 320, 3), dtype=np.uint8)
+    tasks = ["wipe-marker", "wipe-lentils", "wipe-lentils", "wipe-marker", "wipe-lentils", "wipe-marker"]
+    told = evaluate_gmm(planner, images, paths, tasks)
+    for image, task, planned in zip(images, tasks, told.planned, strict=True):
+        np.testing.assert_allclose(planned, planner.plan(image, PlanOptions(task=task)).trajectory, atol=1e-6)
+    alone = evaluate_gmm(planner, images, paths)  # the top score, set 2, for every image
+    marker = np.array(tasks) == "wipe-marker"
+    np.testing.assert_allclose(alone.planned[~marker], told.planned[~marker], atol=1e-6)
+    assert np.abs(alone.planned[marker] - told.planned[marker]).max() > 0.01  # set 0 planned those
+    with pytest.raises(LearningInputError, match="tasks: expected 6"):
+        evaluate_gmm(planner, images, paths, tasks[:5])
 
 
 def test_ddmp_evaluation_finds_a_bright_spot_and_predicts_at_the_teacher_clock() -> None:
