@@ -8,8 +8,8 @@ reported in cm). :func:`evaluate_gmm` also gives the mean point distance, mean o
 (``tableclean.sim.wipe_teacher``). Here both come from eval-mode passes over the stored
 images, without augmentation, each planned told its demo's task as the closed loop is, so
 train and test are measured alike (the training log's train MAE is over augmented images
-with dropout on). :func:`plot_gmm_examples` draws planned
-(blue) and demonstrated (green) paths over the virtual images, as paper 1 Fig. 5.
+with dropout on). :func:`plot_gmm_examples` draws planned (blue) and demonstrated (green)
+paths over the virtual images, as paper 1 Fig. 5.
 
 **Deep-DMP planner** (paper 2, IV-C). The soft-argmax position, rescaled from [-1, 1) to
 [0, 200) px with pixel centres on integer coordinates (``ddmp_planner.position_to_px``, the
@@ -257,10 +257,10 @@ def evaluate_gmm(
         raise LearningInputError("images: expected at least one demonstration, got none.")
     if tasks is not None and len(tasks) != paths.shape[0]:
         raise LearningInputError(f"tasks: expected {paths.shape[0]} (one per trajectory), got {len(tasks)}.")
-    told = np.array([None] * len(paths) if tasks is None else list(tasks), dtype=object)
+    told = [None] * len(paths) if tasks is None else list(tasks)
     planned = np.empty(paths.shape)
-    for task in dict.fromkeys(told.tolist()):
-        rows = np.flatnonzero(told == task)
+    for task in dict.fromkeys(told):  # one batched pass per task, in order of first appearance
+        rows = np.flatnonzero([each == task for each in told])
         for part in _batches(len(rows), EVAL_BATCH):
             chosen = rows[part]
             planned[chosen] = planner.plan_many(frames[chosen], PlanOptions(task=task)).trajectory
